@@ -1,0 +1,31 @@
+"""Connectomes: the Connectome type, readers for every format, datasets, groups, selection.
+
+``load(source)`` is the one entry point: ``source`` is a dataset name (``"celegans"``, the
+bundled default; ``worminator datasets`` lists the others) or a path to a file in any format
+``readers.read_connectome`` understands.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from worminator.connectome.types import CELL_KINDS, SYNAPSE_CLASSES, CellInfo, Connectome
+
+DEFAULT_DATASET = "celegans"
+
+
+def load(source: str | Path | None = None, *, weight_attr: str = "weight", fmt: str | None = None) -> Connectome:
+    """Load a connectome from a dataset name or a file path (``None``: the bundled default)."""
+    from worminator.connectome import datasets
+
+    if source is None:
+        source = DEFAULT_DATASET
+    text = str(source)
+    if isinstance(source, Path) or Path(text).exists() or not datasets.is_dataset_name(text):
+        from worminator.connectome.readers import read_connectome
+
+        return read_connectome(text, weight_attr=weight_attr, fmt=fmt)
+    return datasets.load_dataset(text)
+
+
+__all__ = ["CELL_KINDS", "SYNAPSE_CLASSES", "CellInfo", "Connectome", "DEFAULT_DATASET", "load"]
