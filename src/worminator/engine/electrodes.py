@@ -1,0 +1,177 @@
+"""Virtual electrodes: declarations on a selection of cells, resolved once to index arrays.
+
+Stimulating electrodes (:class:`Stimulus`):
+
+- ``fire``: the cells fire by electrode: they deliver their outgoing weights this tick
+  (their own state is not changed by being stimulated; Busbice's rule);
+- ``inject``: add ``value`` to the cell's accumulator (busbice) or external current in nA
+  (lif) at the start of the tick;
+- ``clamp``: hold the cell's state variable at ``value`` (set before and after the tick).
+
+Recording electrodes (:class:`Record`) name the cells whose state and spikes are kept.
+An electrode is active on ``ticks`` (None: every tick; else absolute tick numbers) and for
+``instances`` (None: all). A :class:`Schedule` is the CSV form of many ``fire`` events:
+rows ``tick,neuron`` (optionally ``instance``), as in
+``shared/reference/busbice2014/touch50_food250.stimulus.csv``.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from worminator.errors import ConfigError, SelectionError
+
+STIMULUS_MODES = ("fire", "inject", "clamp")
+
+
+@dataclass(frozen=True)
+class Stimulus:
+    """A stimulating electrode on ``cells`` (int64 indices)."""
+
+    cells: np.ndarray
+    mode: str = "fire"
+    value: float = 0.0
+    ticks: np.ndarray | None = None  # absolute ticks, None = every tick
+    instances: np.ndarray | None = None  # None = all instances
+
+    def __post_init__(self) -> None:
+        if self.mode not in STIMULUS_MODES:
+            raise ConfigError(f"unknown electrode mode {self.mode!r}; expected one of {STIMULUS_MODES}")
+
+    def active_at(self, tick: int) -> bool:
+        return self.ticks is None or bool(np.any(self.ticks == tick))
+
+
+@dataclass(frozen=True)
+class Record:
+    """A recording electrode on ``cells`` (int64 indices)."""
+
+    cells: np.ndarray
+
+
+@dataclass(frozen=True)
+class Schedule:
+    """Electrode fire events: tick (K,) int64, cell (K,) int64, instance (K,) int64 (-1: all)."""
+
+    tick: np.ndarray
+    cell: np.ndarray
+    instance: np.ndarray
+
+    @property
+    def n_ticks(self) -> int:
+        """Ticks the schedule spans (last tick + 1)."""
+        return int(self.tick.max()) + 1 if self.tick.size else 0
+
+    @classmethod
+    def empty(cls) -> Schedule:
+        z = np.zeros(0, dtype=np.int64)
+        return cls(z, z, z)
+
+    @classmethod
+    def from_events(cls, events, index: dict[str, int]) -> Schedule:
+        """From (tick, cell name[, instance]) tuples."""
+        t, c, b = [], [], []
+        for ev in events:
+            t.append(int(ev[0]))
+            c.append(index[ev[1]] if isinstance(ev[1], str) else int(ev[1]))
+            b.append(int(ev[2]) if len(ev) > 2 else -1)
+        return cls(np.array(t, np.int64), np.array(c, np.int64), np.array(b, np.int64))
+
+    @classmethod
+    def from_csv(cls, path: str | Path, network) -> Schedule:
+        """Read ``tick,neuron[,instance]`` rows; errors name the file and line."""
+        from worminator.connectome.types import unknown_cell_message
+
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ConfigError(f"{path}: cannot read stimulus schedule ({exc.strerror or exc})") from None
+        except UnicodeDecodeError:
+            raise ConfigError(f"{path}: stimulus schedule is not UTF-8 text") from None
+        reader = csv.reader(text.splitlines())
+        header = next(reader, None)
+        if header is None:
+            raise ConfigError(f"{path}: stimulus schedule is empty (expected a header tick,neuron)")
+        cols = [h.strip().lower() for h in header]
+        if "tick" not in cols or not ({"neuron", "cell"} & set(cols)):
+            raise ConfigError(f"{path}: stimulus schedule header must have columns tick,neuron (got {','.join(header)})")
+        it, ic = cols.index("tick"), cols.index("neuron" if "neuron" in cols else "cell")
+        ib = cols.index("instance") if "instance" in cols else None
+        t, c, b = [], [], []
+        for lineno, row in enumerate(reader, start=2):
+            if not row or all(not x.strip() for x in row):
+                continue
+            if len(row) < len(cols):
+                raise ConfigError(f"{path}:{lineno}: expected {len(cols)} columns, got {len(row)}")
+            try:
+                tick = int(row[it])
+            except ValueError:
+                raise ConfigError(f"{path}:{lineno}: tick {row[it]!r} is not an integer") from None
+            if tick < 0:
+                raise ConfigError(f"{path}:{lineno}: tick {tick} is negative")
+            name = row[ic].strip()
+            if name not in network.index:
+                raise SelectionError(f"{path}:{lineno}: " + unknown_cell_message(name, network.cells))
+            inst = -1
+            if ib is not None and row[ib].strip() not in ("", "*"):
+                try:
+                    inst = int(row[ib])
+                except ValueError:
+                    raise ConfigError(f"{path}:{lineno}: instance {row[ib]!r} is not an integer") from None
+            t.append(tick)
+            c.append(network.index[name])
+            b.append(inst)
+        return cls(np.array(t, np.int64), np.array(c, np.int64), np.array(b, np.int64))
+
+    def shifted(self, offset: int) -> Schedule:
+        return Schedule(self.tick + offset, self.cell, self.instance)
+
+
+def fire_csr(
+    n_ticks: int,
+    n_instances: int,
+    events: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Pack fire events (relative tick, cell, instance) into the kernels' CSR arrays.
+
+    Returns (shared_ptr (T+1,), shared_cell, inst_ptr (T*B+1,) or (1,), inst_cell); a cell
+    fired twice in one tick for one instance counts once (S is a set in the rule).
+    """
+    if events:
+        t = np.concatenate([e[0] for e in events])
+        c = np.concatenate([e[1] for e in events])
+        b = np.concatenate([e[2] for e in events])
+    else:
+        t = c = b = np.zeros(0, dtype=np.int64)
+    inside = (t >= 0) & (t < n_ticks)
+    t, c, b = t[inside], c[inside], b[inside]
+    shared = b < 0
+    bad = (~shared) & (b >= n_instances)
+    if bad.any():
+        raise ConfigError(f"electrode instance {int(b[bad][0])} out of range (batch has {n_instances})")
+    # unique (tick, cell) among shared events
+    ts, cs = t[shared], c[shared]
+    key = np.unique(ts * (c.max(initial=0) + 1) + cs) if ts.size else np.zeros(0, np.int64)
+    n_c = c.max(initial=0) + 1
+    ts, cs = key // n_c, key % n_c
+    shared_ptr = np.zeros(n_ticks + 1, dtype=np.int64)
+    np.cumsum(np.bincount(ts, minlength=n_ticks), out=shared_ptr[1:])
+    shared_cell = cs.astype(np.int64)
+    ti, ci, bi = t[~shared], c[~shared], b[~shared]
+    if ti.size == 0:
+        return shared_ptr, shared_cell, np.zeros(1, np.int64), np.zeros(0, np.int64)
+    # drop per-instance events duplicated by a shared one or by each other
+    q = ti * n_instances + bi
+    key = np.unique(q * n_c + ci)
+    q, ci = key // n_c, key % n_c
+    shared_key = np.repeat(np.arange(n_ticks), np.diff(shared_ptr)) * n_c + shared_cell
+    dup_shared = np.isin((q // n_instances) * n_c + ci, shared_key)
+    q, ci = q[~dup_shared], ci[~dup_shared]
+    inst_ptr = np.zeros(n_ticks * n_instances + 1, dtype=np.int64)
+    np.cumsum(np.bincount(q, minlength=n_ticks * n_instances), out=inst_ptr[1:])
+    return shared_ptr, shared_cell, inst_ptr, ci.astype(np.int64)

@@ -1,0 +1,356 @@
+"""The batched simulation: state for n_instances copies of one Network, electrodes, runs.
+
+State is (n_instances, n_cells): one row per instance (a robot's brain, a trial), all
+sharing the network. A Simulation is stepped one tick at a time (closed loop) or run for
+many ticks (open loop); networks that are entirely ``busbice`` or entirely ``lif`` run in a
+fused multi-tick numba kernel, mixed networks through the general three-phase path
+(``worminator.models.base``). Both give identical results (tested).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from worminator.engine.electrodes import Record, Schedule, Stimulus, fire_csr
+from worminator.engine.kernels import deliver, empty3
+from worminator.engine.network import Network
+from worminator.engine.recording import Recording
+from worminator.errors import ConfigError, SimulationError
+from worminator.models.busbice import BusbiceModel, run_busbice
+
+
+@dataclass
+class TickResult:
+    """What one tick produced: fired (B, N) bool (None on the fused path unless asked),
+    motor_left / motor_right (B,) (zeros without a readout)."""
+
+    fired: np.ndarray | None
+    motor_left: np.ndarray
+    motor_right: np.ndarray
+
+
+class Simulation:
+    """n_instances copies of ``network`` with their own state.
+
+    Args:
+        network: a compiled Network.
+        n_instances: batch size B.
+        seed: seeds ``self.rng`` (random initial state and anything stochastic).
+        random_initial_state: draw each instance's initial state at random (sub-threshold).
+        fused: use the fused kernel when the network allows it (False forces the general path).
+    """
+
+    def __init__(self, network: Network, n_instances: int = 1, *, seed=None,
+                 random_initial_state: bool = False, fused: bool = True) -> None:
+        if n_instances < 1:
+            raise ConfigError(f"n_instances must be >= 1, got {n_instances}")
+        self.n_instances = int(n_instances)
+        self.rng = np.random.default_rng(seed)
+        self.stimuli: list[Stimulus] = []
+        self.records: list[Record] = []
+        self._allow_fused = fused
+        self._random_initial_state = random_initial_state
+        self._set_network(network)
+        self.reset()
+
+    # -- network and state ----------------------------------------------------------------
+    def _set_network(self, network: Network) -> None:
+        self.network = network
+        model = network.single_model
+        self._fused_busbice = (
+            self._allow_fused and isinstance(model, BusbiceModel) and network.integer_weights()
+        )
+        self._is_integer = all(isinstance(p.model, BusbiceModel) for p in network.populations)
+        if self._fused_busbice:
+            self._w_int = np.rint(network.weight).astype(np.int64)
+            in_abs = np.bincount(network.post, weights=np.abs(network.weight), minlength=network.n_cells)
+            self._max_in = int(2 * in_abs.max(initial=0)) + 1
+        ro = network.readout
+        self._left = ro.left if ro is not None else np.zeros(0, np.int64)
+        self._right = ro.right if ro is not None else np.zeros(0, np.int64)
+        self._reset_cells = ro.reset_cells if ro is not None and ro.reset else np.zeros(0, np.int64)
+
+    def set_network(self, network: Network) -> None:
+        """Swap in a perturbed network over the same cells, keeping the current state."""
+        if network.cells != self.network.cells:
+            raise ConfigError("set_network: the new network must have the same cells in the same order")
+        old = [(p.model.name, p.cells.tobytes()) for p in self.network.populations]
+        new = [(p.model.name, p.cells.tobytes()) for p in network.populations]
+        self._set_network(network)
+        if old != new:
+            self.reset()
+        self._apply_removed()
+
+    def reset(self) -> None:
+        """Back to tick 0 and the initial state (random if asked, from ``self.rng``)."""
+        self.tick = 0
+        self._state = [p.model.init_state(p.params, self.n_instances) for p in self.network.populations]
+        if self._random_initial_state:
+            for p, s in zip(self.network.populations, self._state, strict=True):
+                p.model.randomize(p.params, s, self.rng)
+        self._apply_removed()
+
+    def _apply_removed(self) -> None:
+        removed = self.network.removed
+        if not removed.any():
+            return
+        for p, s in zip(self.network.populations, self._state, strict=True):
+            local = np.flatnonzero(removed[p.cells])
+            if local.size:
+                s[p.model.primary][:, local] = 0 if self._is_integer else s[p.model.primary][:, local]
+                if "can_fire" in p.params:
+                    p.params["can_fire"][local] = False
+                if "v_threshold_mv" in p.params:
+                    p.params["v_threshold_mv"][local] = np.inf
+
+    @property
+    def state(self) -> np.ndarray:
+        """(B, N) copy of every cell's primary state (int64 for busbice, float64 otherwise)."""
+        dtype = np.int64 if self._is_integer else np.float64
+        out = np.zeros((self.n_instances, self.network.n_cells), dtype=dtype)
+        for p, s in zip(self.network.populations, self._state, strict=True):
+            out[:, p.cells] = s[p.model.primary]
+        return out
+
+    @state.setter
+    def state(self, value: np.ndarray) -> None:
+        value = np.asarray(value)
+        if value.shape != (self.n_instances, self.network.n_cells):
+            raise ConfigError(f"state must have shape {(self.n_instances, self.network.n_cells)}, got {value.shape}")
+        for p, s in zip(self.network.populations, self._state, strict=True):
+            s[p.model.primary][...] = value[:, p.cells]
+
+    def population_state(self, k: int = 0) -> dict[str, np.ndarray]:
+        """The state arrays of population k (live, not a copy)."""
+        return self._state[k]
+
+    # -- electrodes -----------------------------------------------------------------------
+    def stimulate(self, cells, mode: str = "fire", value: float = 0.0, ticks=None, instances=None) -> Stimulus:
+        """Declare a stimulating electrode (see ``electrodes.Stimulus``); returns it."""
+        idx = self.network.select(cells)
+        stim = Stimulus(
+            idx, mode, float(value),
+            None if ticks is None else np.atleast_1d(np.asarray(ticks, dtype=np.int64)),
+            None if instances is None else np.atleast_1d(np.asarray(instances, dtype=np.int64)),
+        )
+        if stim.instances is not None and (stim.instances.min() < 0 or stim.instances.max() >= self.n_instances):
+            raise ConfigError(f"electrode instances must lie in 0..{self.n_instances - 1}")
+        self.stimuli.append(stim)
+        return stim
+
+    def record(self, cells=None) -> Record:
+        """Declare a recording electrode on ``cells`` (None: every cell); returns it."""
+        idx = np.arange(self.network.n_cells) if cells is None else self.network.select(cells)
+        rec = Record(idx)
+        self.records.append(rec)
+        return rec
+
+    def remove_electrode(self, electrode) -> None:
+        for lst in (self.stimuli, self.records):
+            for k, e in enumerate(lst):
+                if e is electrode:
+                    del lst[k]
+                    return
+        raise ConfigError("remove_electrode: that electrode is not attached")
+
+    def _recorded_cells(self) -> np.ndarray:
+        if not self.records:
+            return np.zeros(0, np.int64)
+        return np.unique(np.concatenate([r.cells for r in self.records]))
+
+    # -- stepping -------------------------------------------------------------------------
+    def step(self, fire: np.ndarray | None = None, active: np.ndarray | None = None) -> TickResult:
+        """Advance one tick.
+
+        fire: (B, N) bool, cells fired by electrode this tick in each instance (added to the
+        declared electrodes). active: (B,) bool, instances that tick (others keep state).
+        """
+        B, N = self.n_instances, self.network.n_cells
+        events = []
+        if fire is not None:
+            fire = np.asarray(fire, dtype=bool)
+            if fire.shape != (B, N):
+                raise ConfigError(f"fire mask must have shape {(B, N)}, got {fire.shape}")
+            b, c = np.nonzero(fire)
+            events.append((np.zeros(b.size, np.int64), c.astype(np.int64), b.astype(np.int64)))
+        res = self._advance(1, events, None if active is None else np.asarray(active, bool).reshape(1, B),
+                            record_cells=None, want_fired=True)
+        return TickResult(res["fired"][0], res["motor"][0, :, 0], res["motor"][0, :, 1])
+
+    def run(self, n_ticks: int, schedule: Schedule | None = None, *, record: bool = True) -> Recording:
+        """Advance ``n_ticks`` ticks; ``schedule`` ticks are absolute (from tick 0).
+
+        Returns a Recording of the recorded cells (every cell when none were declared and
+        ``record`` is true), with fired, state and motor readout per tick.
+        """
+        if n_ticks < 0:
+            raise ConfigError("n_ticks must be >= 0")
+        events = []
+        if schedule is not None and schedule.tick.size:
+            events.append((schedule.tick - self.tick, schedule.cell, schedule.instance))
+        rec_cells = self._recorded_cells() if self.records else (np.arange(self.network.n_cells) if record else None)
+        start = self.tick
+        res = self._advance(n_ticks, events, None, record_cells=rec_cells, want_fired=record)
+        ticks = np.arange(start, start + n_ticks)
+        names = tuple(self.network.cells[i] for i in (rec_cells if rec_cells is not None else []))
+        fired = None
+        if res["fired"] is not None and rec_cells is not None:
+            fired = res["fired"][:, :, rec_cells]
+        rec = Recording(
+            cells=names, tick=ticks, time_s=(ticks + 1) * self.network.dt_s,
+            state=res["state"], fired=fired,
+            motor_left=res["motor"][:, :, 0] if self.network.readout is not None else None,
+            motor_right=res["motor"][:, :, 1] if self.network.readout is not None else None,
+            meta={"dt_s": self.network.dt_s, "perturbations": list(self.network.perturbations)},
+        )
+        return rec
+
+    # -- the two paths --------------------------------------------------------------------
+    def _stimulus_events(self, n_ticks: int):
+        """Declared electrodes -> fire events, per-tick injections, clamps."""
+        fire_events, inject, clamps = [], [], []
+        rel = np.arange(n_ticks, dtype=np.int64)
+        for s in self.stimuli:
+            on = rel if s.ticks is None else np.intersect1d(s.ticks - self.tick, rel)
+            if s.mode == "fire":
+                inst = np.array([-1]) if s.instances is None else s.instances
+                t = np.repeat(on, s.cells.size * inst.size)
+                c = np.tile(np.repeat(s.cells, inst.size), on.size)
+                b = np.tile(inst, on.size * s.cells.size)
+                fire_events.append((t, c, b))
+            elif s.mode == "inject":
+                inject.append((on, s))
+            else:
+                clamps.append((on, s))
+        return fire_events, inject, clamps
+
+    def _advance(self, n_ticks, events, active, record_cells, want_fired):
+        B, N = self.n_instances, self.network.n_cells
+        fire_events, inject, clamps = self._stimulus_events(n_ticks)
+        fire_events = fire_events + events
+        if self._fused_busbice and not any(s.instances is not None for _, s in inject + clamps):
+            if not clamps or all(on.size == n_ticks for on, _ in clamps):
+                return self._advance_fused_busbice(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+        return self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+
+    def _advance_fused_busbice(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
+        B, N = self.n_instances, self.network.n_cells
+        pop = self.network.populations[0]
+        model: BusbiceModel = pop.model
+        acc = self._state[0]["acc"]
+        shared_ptr, shared_cell, inst_ptr, inst_cell = fire_csr(n_ticks, B, fire_events)
+        inj_t = [np.repeat(on, s.cells.size) for on, s in inject]
+        inj_c = [np.tile(s.cells, on.size) for on, s in inject]
+        inj_v = [np.full(on.size * s.cells.size, int(round(s.value)), np.int64) for on, s in inject]
+        if inj_t:
+            t = np.concatenate(inj_t)
+            o = np.argsort(t, kind="stable")
+            inj_cell, inj_val = np.concatenate(inj_c)[o], np.concatenate(inj_v)[o]
+            inj_ptr = np.zeros(n_ticks + 1, np.int64)
+            np.cumsum(np.bincount(t, minlength=n_ticks), out=inj_ptr[1:])
+        else:
+            inj_ptr, inj_cell, inj_val = np.zeros(n_ticks + 1, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+        clamp_cell = np.concatenate([s.cells for _, s in clamps]) if clamps else np.zeros(0, np.int64)
+        clamp_val = (np.concatenate([np.full(s.cells.size, int(round(s.value)), np.int64) for _, s in clamps])
+                     if clamps else np.zeros(0, np.int64))
+        info = np.iinfo(acc.dtype)
+        max_inject = int(np.abs(inj_val).max(initial=0))
+        headroom = int(info.max) - self._max_in - max_inject
+        rec = record_cells if record_cells is not None else np.zeros(0, np.int64)
+        rec_state = np.zeros((n_ticks, B, rec.size), acc.dtype) if record_cells is not None else empty3(acc.dtype)
+        rec_fired = np.zeros((n_ticks, B, N), bool) if want_fired else empty3(np.bool_)
+        motor = np.zeros((n_ticks, B, 2), np.int64)
+        act = np.ones((n_ticks, B), bool) if active is None else np.broadcast_to(active, (n_ticks, B)).copy()
+        overflow = np.zeros((B, 3), np.int64)
+        run_busbice(
+            acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr, self.network.post,
+            self._w_int, model.order == "synchronous", self._left, self._right, self._reset_cells,
+            act, shared_ptr, shared_cell, inst_ptr, inst_cell, inj_ptr, inj_cell, inj_val,
+            clamp_cell, clamp_val, headroom, rec, rec_state, rec_fired, motor, overflow,
+        )
+        bad = np.flatnonzero(overflow[:, 0] >= 0)
+        if bad.size:
+            b = int(bad[0])
+            t, i, v = (int(x) for x in overflow[b])
+            self.tick += t
+            raise SimulationError(
+                f"busbice accumulator of {self.network.cells[i]} in instance {b} reached {v} before tick "
+                f"{self.tick}: the next tick could overflow {acc.dtype}; state is kept as of tick {self.tick}"
+                + ("; use dtype int64" if acc.dtype == np.int32 else "")
+            )
+        self.tick += n_ticks
+        return {"state": rec_state if record_cells is not None else None,
+                "fired": rec_fired if want_fired else None, "motor": motor}
+
+    def _advance_general(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
+        net = self.network
+        B, N = self.n_instances, net.n_cells
+        shared_ptr, shared_cell, inst_ptr, inst_cell = fire_csr(n_ticks, B, fire_events)
+        owner = net.population_of()
+        local = np.empty(N, np.int64)
+        for p in net.populations:
+            local[p.cells] = np.arange(p.cells.size)
+        rec = record_cells
+        state_dtype = np.int64 if self._is_integer else np.float64
+        rec_state = np.zeros((n_ticks, B, rec.size), state_dtype) if rec is not None else None
+        rec_fired = np.zeros((n_ticks, B, N), bool) if want_fired else None
+        motor = np.zeros((n_ticks, B, 2), np.float64 if not self._is_integer else np.int64)
+        fired = np.zeros((B, N), bool)
+        stim_fire = np.zeros((B, N), bool)
+        syn_total, syn_after, stim = (np.zeros((B, N)) for _ in range(3))
+
+        def apply(kind, t):
+            for on, s in kind:
+                if t in on:
+                    for k in np.unique(owner[s.cells]):
+                        p, st = net.populations[k], self._state[k]
+                        cells = s.cells[owner[s.cells] == k]
+                        fn = p.model.inject if kind is inject else p.model.clamp
+                        fn(p.params, st, local[cells], s.value, s.instances)
+
+        for t in range(n_ticks):
+            keep = None
+            if active is not None and not active[min(t, active.shape[0] - 1)].all():
+                keep = [{k: v.copy() for k, v in st.items()} for st in self._state]
+            apply(inject, t)
+            apply(clamps, t)
+            for p, st in zip(net.populations, self._state, strict=True):
+                fired[:, p.cells] = p.model.fired(p.params, st)
+            stim_fire[...] = False
+            stim_fire[:, shared_cell[shared_ptr[t]:shared_ptr[t + 1]]] = True
+            if inst_ptr.size > 1:
+                for b in range(B):
+                    q = t * B + b
+                    stim_fire[b, inst_cell[inst_ptr[q]:inst_ptr[q + 1]]] = True
+            deliver(fired, stim_fire, net.indptr, net.post, net.weight, syn_total, syn_after, stim)
+            for p, st in zip(net.populations, self._state, strict=True):
+                c = p.cells
+                p.model.update(p.params, st, fired[:, c], syn_total[:, c], syn_after[:, c], stim[:, c])
+            apply(clamps, t)
+            full = self.state
+            if net.readout is not None:
+                if net.readout.variable == "state":
+                    motor[t, :, 0] = full[:, self._left].sum(axis=1)
+                    motor[t, :, 1] = full[:, self._right].sum(axis=1)
+                else:
+                    motor[t, :, 0] = fired[:, self._left].sum(axis=1)
+                    motor[t, :, 1] = fired[:, self._right].sum(axis=1)
+                if self._reset_cells.size:
+                    full[:, self._reset_cells] = 0
+                    self.state = full
+            if keep is not None:
+                idle = ~active[min(t, active.shape[0] - 1)]
+                for st, old in zip(self._state, keep, strict=True):
+                    for k in st:
+                        st[k][idle] = old[k][idle]
+                full = self.state
+                motor[t, idle] = 0
+                fired[idle] = False
+            if rec_state is not None:
+                rec_state[t] = full[:, rec]
+            if rec_fired is not None:
+                rec_fired[t] = fired
+            self.tick += 1
+        return {"state": rec_state, "fired": rec_fired, "motor": motor}

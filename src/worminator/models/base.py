@@ -1,0 +1,120 @@
+"""The neuron-model interface and the registry by name.
+
+The engine runs every tick in three phases, over the whole batch at once:
+
+1. ``fired = model.fired(params, state)``: which cells of the population fire this tick,
+   decided from the state before the tick. (n_instances, n_pop) bool.
+2. The engine delivers the weights of every fired cell (and of every cell fired by an
+   electrode) along the network's edges. For each cell i it computes
+   ``syn_total[i]`` = sum of w_ji over fired j,
+   ``syn_after[i]`` = the same sum restricted to j later than i in update order (the
+   connectome's cell order), and ``stim[i]`` = sum of w_si over electrode-fired s.
+3. ``model.update(params, state, fired, syn_total, syn_after, stim)`` computes the new state
+   in place.
+
+Models that need no order semantics ignore ``syn_after``. Parameters are per cell, so one
+population may hold heterogeneous values, and several populations with different models
+share one network. A model may also provide a fused multi-tick kernel for networks that are
+entirely its own (``fused``); the engine uses it when it applies and tests check both paths
+give identical results.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any, ClassVar
+
+import numpy as np
+
+from worminator.errors import ConfigError
+
+_REGISTRY: dict[str, NeuronModel] = {}
+
+
+class NeuronModel(ABC):
+    """A neuron model: pure functions over (params, state) arrays; no per-cell Python loops.
+
+    ``state`` is a dict name -> array shaped (n_instances, n_pop). ``params`` is a dict
+    name -> array shaped (n_pop,) (one value per cell of the population).
+    """
+
+    name: ClassVar[str]
+    #: the state variable that recordings call "state" (busbice: the accumulator; lif: v).
+    primary: ClassVar[str]
+    #: dtype of the primary variable.
+    primary_dtype: ClassVar[Any]
+
+    @abstractmethod
+    def params(self, cells: tuple[str, ...], overrides: dict[str, Any] | None = None) -> dict[str, np.ndarray]:
+        """Per-cell parameter arrays for ``cells``, defaults updated by ``overrides``."""
+
+    @abstractmethod
+    def init_state(self, params: dict[str, np.ndarray], n_instances: int) -> dict[str, np.ndarray]:
+        """State arrays (n_instances, n_pop) at rest."""
+
+    @abstractmethod
+    def fired(self, params: dict[str, np.ndarray], state: dict[str, np.ndarray]) -> np.ndarray:
+        """(n_instances, n_pop) bool: the cells that fire this tick."""
+
+    @abstractmethod
+    def update(
+        self,
+        params: dict[str, np.ndarray],
+        state: dict[str, np.ndarray],
+        fired: np.ndarray,
+        syn_total: np.ndarray,
+        syn_after: np.ndarray,
+        stim: np.ndarray,
+    ) -> None:
+        """Advance ``state`` by one tick, in place. Inputs are (n_instances, n_pop) arrays."""
+
+    def inject(self, params: dict, state: dict, local_index: np.ndarray, amount: np.ndarray, instances=None) -> None:
+        """Electrode injection: add ``amount`` to the primary variable of the given cells."""
+        target = state[self.primary]
+        rows = slice(None) if instances is None else instances
+        target[rows, local_index] += np.asarray(amount, dtype=target.dtype)
+
+    def clamp(self, params: dict, state: dict, local_index: np.ndarray, value: np.ndarray, instances=None) -> None:
+        """Electrode clamp: set the primary variable of the given cells."""
+        target = state[self.primary]
+        rows = slice(None) if instances is None else instances
+        target[rows, local_index] = np.asarray(value, dtype=target.dtype)
+
+    def randomize(self, params: dict, state: dict, rng: np.random.Generator) -> None:
+        """Draw a random sub-threshold initial state (a source of variation between instances)."""
+
+    def describe(self) -> str:
+        return (self.__doc__ or self.name).strip().splitlines()[0]
+
+
+def register_model(model: NeuronModel) -> NeuronModel:
+    """Register ``model`` under ``model.name`` (a later registration replaces an earlier one)."""
+    _REGISTRY[model.name] = model
+    return model
+
+
+def get_model(name: str | NeuronModel) -> NeuronModel:
+    """The registered model called ``name``; a ConfigError listing the known ones otherwise."""
+    if isinstance(name, NeuronModel):
+        return name
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise ConfigError(f"unknown neuron model {name!r}; available: {', '.join(sorted(_REGISTRY))}") from None
+
+
+def available_models() -> list[str]:
+    return sorted(_REGISTRY)
+
+
+def per_cell(value: Any, n: int, dtype, name: str) -> np.ndarray:
+    """Broadcast a scalar or length-n sequence to an (n,) array; ConfigError otherwise."""
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise ConfigError(f"parameter {name!r}: {value!r} is not a number") from None
+    if arr.ndim == 0:
+        return np.full(n, arr, dtype=dtype)
+    if arr.shape != (n,):
+        raise ConfigError(f"parameter {name!r}: expected a scalar or {n} values, got shape {arr.shape}")
+    return arr.copy()

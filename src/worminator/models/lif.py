@@ -1,0 +1,170 @@
+"""Leaky integrate-and-fire with exact exponential integration.
+
+    tau_m dv/dt = (v_rest - v) + r_m * i_ext
+
+Between ticks the membrane relaxes exactly towards v_inf = v_rest + r_m * i_ext:
+v(t + dt) = v_inf + (v - v_inf) * exp(-dt / tau_m). Each tick, in the same order as Brian2's
+schedule (groups, thresholds, synapses, resets), so the two can be compared spike for spike:
+
+1. non-refractory cells integrate over dt_s;
+2. a non-refractory cell whose integrated v exceeds v_threshold (strict) fires;
+3. every fired cell (and every electrode-fired cell) adds ``weight_scale * w`` to v of its
+   targets (delta synapses, no delay), refractory targets included;
+4. fired cells are set to v_reset and are refractory for round(refractory_s / dt_s) - 1
+   following ticks (held, not integrated, cannot fire), as Brian2's ``unless refractory``.
+
+Units: v in mV, i_ext in nA, r_m in MOhm (MOhm * nA = mV), times in seconds.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numba as nb
+import numpy as np
+
+from worminator.errors import ConfigError
+from worminator.models.base import NeuronModel, per_cell, register_model
+
+
+class LIFParams:
+    """Defaults: a generic point neuron (Brian2/Dayan-Abbott style values)."""
+
+    dt_s = 1e-3
+    tau_m_s = 10e-3
+    v_rest_mv = -65.0
+    v_reset_mv = -65.0
+    v_threshold_mv = -50.0
+    r_m_mohm = 10.0
+    refractory_s = 2e-3
+    #: mV added to a target's v per unit of connectome weight.
+    weight_scale_mv = 1.0
+
+
+_FLOAT_PARAMS = ("tau_m_s", "v_rest_mv", "v_reset_mv", "v_threshold_mv", "r_m_mohm", "refractory_s", "weight_scale_mv")
+
+
+class LIFModel(NeuronModel):
+    """lif: leaky integrate-and-fire, exact exponential integration, refractory period."""
+
+    name: ClassVar[str] = "lif"
+    primary: ClassVar[str] = "v"
+    primary_dtype: ClassVar[Any] = np.float64
+
+    def params(self, cells, overrides=None):
+        overrides = dict(overrides or {})
+        n = len(cells)
+        dt_s = float(overrides.pop("dt_s", LIFParams.dt_s))
+        if not dt_s > 0:
+            raise ConfigError(f"lif: dt_s must be positive, got {dt_s}")
+        p = {k: per_cell(overrides.pop(k, getattr(LIFParams, k)), n, np.float64, k) for k in _FLOAT_PARAMS}
+        if overrides:
+            raise ConfigError(f"unknown lif parameter(s): {', '.join(sorted(overrides))}")
+        if np.any(p["tau_m_s"] <= 0):
+            raise ConfigError("lif: tau_m_s must be positive")
+        if np.any(p["refractory_s"] < 0):
+            raise ConfigError("lif: refractory_s must be >= 0")
+        p["dt_s"] = np.full(n, dt_s)
+        p["decay"] = np.exp(-dt_s / p["tau_m_s"])
+        p["refractory_ticks"] = np.rint(p["refractory_s"] / dt_s).astype(np.int64)
+        return p
+
+    def init_state(self, params, n_instances):
+        n = params["decay"].size
+        return {
+            "v": np.tile(params["v_rest_mv"], (n_instances, 1)),
+            "i_ext": np.zeros((n_instances, n)),
+            "refractory_left": np.zeros((n_instances, n), dtype=np.int64),
+            "v_integrated": np.zeros((n_instances, n)),  # scratch: phase 1 result
+        }
+
+    def randomize(self, params, state, rng):
+        """v uniform in [v_reset, v_threshold)."""
+        lo, hi = params["v_reset_mv"], params["v_threshold_mv"]
+        state["v"][...] = lo + (hi - lo) * rng.random(state["v"].shape)
+
+    def fired(self, params, state):
+        active = state["refractory_left"] <= 0
+        v_inf = params["v_rest_mv"] + params["r_m_mohm"] * state["i_ext"]
+        v_int = np.where(active, v_inf + (state["v"] - v_inf) * params["decay"], state["v"])
+        state["v_integrated"][...] = v_int
+        return active & (v_int > params["v_threshold_mv"])
+
+    def update(self, params, state, fired, syn_total, syn_after, stim):
+        v = state["v_integrated"] + params["weight_scale_mv"] * (syn_total + stim)
+        v = np.where(fired, params["v_reset_mv"], v)
+        ref = state["refractory_left"]
+        ref[...] = np.where(fired, params["refractory_ticks"] - 1, ref - 1)
+        state["v"][...] = v
+
+    def inject(self, params, state, local_index, amount, instances=None):
+        """Electrode current injection: add ``amount`` nA to the cells' external current."""
+        rows = slice(None) if instances is None else instances
+        state["i_ext"][rows, local_index] += amount
+
+
+@nb.njit(cache=True, parallel=True, boundscheck=False)
+def run_lif(
+    v,  # (B, N) float64 in/out
+    i_ext,  # (B, N) float64
+    refractory_left,  # (B, N) int64 in/out
+    decay,  # (N,)
+    v_rest,  # (N,)
+    r_m,  # (N,)
+    v_threshold,  # (N,)
+    v_reset,  # (N,)
+    refractory_ticks,  # (N,) int64
+    weight_scale,  # (N,) mV per weight unit, of the target cell
+    indptr,  # (N+1,) CSR by pre
+    post,  # (E,)
+    weight,  # (E,) float64
+    shared_ptr,  # (T+1,) electrode-fired cells per tick, all instances
+    shared_cell,
+    inst_ptr,  # (T*B+1,) per (tick, instance), or length 1
+    inst_cell,
+    rec_spikes,  # (T, B, N) bool or (0, 0, 0)
+    spike_count,  # (B, N) int64 out: spikes per cell over the run
+):
+    """Fused multi-tick LIF for networks that are entirely lif (see module docstring)."""
+    n_ticks = shared_ptr.shape[0] - 1
+    n_inst, n_cells = v.shape
+    use_inst = inst_ptr.shape[0] > 1
+    for b in nb.prange(n_inst):
+        vb = v[b]
+        fired_list = np.empty(n_cells, dtype=np.int64)
+        for t in range(n_ticks):
+            n_fired = 0
+            for i in range(n_cells):
+                if refractory_left[b, i] > 0:
+                    refractory_left[b, i] -= 1
+                    continue
+                v_inf = v_rest[i] + r_m[i] * i_ext[b, i]
+                x = v_inf + (vb[i] - v_inf) * decay[i]
+                vb[i] = x
+                if x > v_threshold[i]:
+                    fired_list[n_fired] = i
+                    n_fired += 1
+            for k in range(n_fired):
+                j = fired_list[k]
+                for e in range(indptr[j], indptr[j + 1]):
+                    vb[post[e]] += weight_scale[post[e]] * weight[e]
+            for k in range(shared_ptr[t], shared_ptr[t + 1]):
+                s = shared_cell[k]
+                for e in range(indptr[s], indptr[s + 1]):
+                    vb[post[e]] += weight_scale[post[e]] * weight[e]
+            if use_inst:
+                q = t * n_inst + b
+                for k in range(inst_ptr[q], inst_ptr[q + 1]):
+                    s = inst_cell[k]
+                    for e in range(indptr[s], indptr[s + 1]):
+                        vb[post[e]] += weight_scale[post[e]] * weight[e]
+            for k in range(n_fired):
+                j = fired_list[k]
+                vb[j] = v_reset[j]
+                refractory_left[b, j] = refractory_ticks[j] - 1
+                spike_count[b, j] += 1
+                if rec_spikes.shape[0] > 0:
+                    rec_spikes[t, b, j] = True
+
+
+register_model(LIFModel())
