@@ -704,7 +704,8 @@ def format_connectome(connectome: Connectome, fmt: str) -> bytes:
         return _format_csv(connectome, "\t" if fmt == "tsv" else ",")
     graph = _export_graph(connectome)
     if fmt == "graphml":
-        return "\n".join(nx.generate_graphml(graph)).encode("utf-8")
+        lines = ["<?xml version='1.0' encoding='utf-8'?>", *nx.generate_graphml(graph)]
+        return ("\n".join(lines) + "\n").encode("utf-8")
     if fmt == "gml":
         return ("\n".join(nx.generate_gml(graph)) + "\n").encode("ascii")
     if fmt == "gexf":
