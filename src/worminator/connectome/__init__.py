@@ -17,6 +17,7 @@ DEFAULT_DATASET = "celegans"
 def load(source: str | Path | None = None, *, weight_attr: str = "weight", fmt: str | None = None) -> Connectome:
     """Load a connectome from a dataset name or a file path (``None``: the bundled default)."""
     from worminator.connectome import datasets
+    from worminator.connectome.annotations import annotate
 
     if source is None:
         source = DEFAULT_DATASET
@@ -24,8 +25,10 @@ def load(source: str | Path | None = None, *, weight_attr: str = "weight", fmt: 
     if isinstance(source, Path) or Path(text).exists() or not datasets.is_dataset_name(text):
         from worminator.connectome.readers import read_connectome
 
-        return read_connectome(text, weight_attr=weight_attr, fmt=fmt)
-    return datasets.load_dataset(text)
+        # Files get the C. elegans annotations too: only cells whose metadata the file
+        # left at the default change, and unknown names stay "other".
+        return annotate(read_connectome(text, weight_attr=weight_attr, fmt=fmt))
+    return datasets.load_dataset(text)  # already annotated
 
 
 __all__ = ["CELL_KINDS", "SYNAPSE_CLASSES", "CellInfo", "Connectome", "DEFAULT_DATASET", "load"]
