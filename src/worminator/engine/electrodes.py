@@ -139,39 +139,35 @@ def fire_csr(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Pack fire events (relative tick, cell, instance) into the kernels' CSR arrays.
 
-    Returns (shared_ptr (T+1,), shared_cell, inst_ptr (T*B+1,) or (1,), inst_cell); a cell
-    fired twice in one tick for one instance counts once (S is a set in the rule).
+    Returns (shared_ptr (T+1,), shared_cell, inst_ptr (T*B+1,) or (1,), inst_cell). Events
+    outside 0..n_ticks-1 are dropped. Duplicates are kept: the kernels treat the electrode
+    set of a tick as a set (a cell fired twice in one tick counts once).
     """
     if events:
-        t = np.concatenate([e[0] for e in events])
-        c = np.concatenate([e[1] for e in events])
-        b = np.concatenate([e[2] for e in events])
+        t = np.concatenate([np.asarray(e[0], np.int64) for e in events])
+        c = np.concatenate([np.asarray(e[1], np.int64) for e in events])
+        b = np.concatenate([np.asarray(e[2], np.int64) for e in events])
     else:
         t = c = b = np.zeros(0, dtype=np.int64)
     inside = (t >= 0) & (t < n_ticks)
-    t, c, b = t[inside], c[inside], b[inside]
+    if not inside.all():
+        t, c, b = t[inside], c[inside], b[inside]
+    if b.size and b.max() >= n_instances:
+        raise ConfigError(f"electrode instance {int(b.max())} out of range (batch has {n_instances})")
     shared = b < 0
-    bad = (~shared) & (b >= n_instances)
-    if bad.any():
-        raise ConfigError(f"electrode instance {int(b[bad][0])} out of range (batch has {n_instances})")
-    # unique (tick, cell) among shared events
-    ts, cs = t[shared], c[shared]
-    key = np.unique(ts * (c.max(initial=0) + 1) + cs) if ts.size else np.zeros(0, np.int64)
-    n_c = c.max(initial=0) + 1
-    ts, cs = key // n_c, key % n_c
-    shared_ptr = np.zeros(n_ticks + 1, dtype=np.int64)
-    np.cumsum(np.bincount(ts, minlength=n_ticks), out=shared_ptr[1:])
-    shared_cell = cs.astype(np.int64)
-    ti, ci, bi = t[~shared], c[~shared], b[~shared]
-    if ti.size == 0:
+    shared_ptr, shared_cell = _csr_by_key(t[shared], c[shared], n_ticks)
+    if shared.all():
         return shared_ptr, shared_cell, np.zeros(1, np.int64), np.zeros(0, np.int64)
-    # drop per-instance events duplicated by a shared one or by each other
-    q = ti * n_instances + bi
-    key = np.unique(q * n_c + ci)
-    q, ci = key // n_c, key % n_c
-    shared_key = np.repeat(np.arange(n_ticks), np.diff(shared_ptr)) * n_c + shared_cell
-    dup_shared = np.isin((q // n_instances) * n_c + ci, shared_key)
-    q, ci = q[~dup_shared], ci[~dup_shared]
-    inst_ptr = np.zeros(n_ticks * n_instances + 1, dtype=np.int64)
-    np.cumsum(np.bincount(q, minlength=n_ticks * n_instances), out=inst_ptr[1:])
-    return shared_ptr, shared_cell, inst_ptr, ci.astype(np.int64)
+    keep = ~shared
+    inst_ptr, inst_cell = _csr_by_key(t[keep] * n_instances + b[keep], c[keep], n_ticks * n_instances)
+    return shared_ptr, shared_cell, inst_ptr, inst_cell
+
+
+def _csr_by_key(key: np.ndarray, value: np.ndarray, n_keys: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR (ptr (n_keys+1,), values grouped by key); sorts only when ``key`` is unsorted."""
+    if key.size > 1 and np.any(key[1:] < key[:-1]):
+        order = np.argsort(key, kind="stable")
+        key, value = key[order], value[order]
+    ptr = np.zeros(n_keys + 1, dtype=np.int64)
+    np.cumsum(np.bincount(key, minlength=n_keys), out=ptr[1:])
+    return ptr, value.astype(np.int64, copy=False)

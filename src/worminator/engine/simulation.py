@@ -18,7 +18,10 @@ from worminator.engine.kernels import deliver, empty3
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
-from worminator.models.busbice import BusbiceModel, run_busbice
+from worminator.models.busbice import BusbiceModel, run_busbice, run_busbice_lanes
+
+#: batches at least this wide use the lane-parallel (SIMD across instances) busbice kernel.
+LANE_KERNEL_MIN_BATCH = 16
 
 
 @dataclass
@@ -51,6 +54,8 @@ class Simulation:
         self.stimuli: list[Stimulus] = []
         self.records: list[Record] = []
         self._allow_fused = fused
+        #: use the lane-parallel busbice kernel for wide batches (False: always per-instance rows).
+        self.lane_kernel = True
         self._random_initial_state = random_initial_state
         self._set_network(network)
         self.reset()
@@ -67,6 +72,7 @@ class Simulation:
             self._w_int = np.rint(network.weight).astype(np.int64)
             in_abs = np.bincount(network.post, weights=np.abs(network.weight), minlength=network.n_cells)
             self._max_in = int(2 * in_abs.max(initial=0)) + 1
+            self._csc = _csc_arrays(network, model.dtype)
         ro = network.readout
         self._left = ro.left if ro is not None else np.zeros(0, np.int64)
         self._right = ro.right if ro is not None else np.zeros(0, np.int64)
@@ -263,22 +269,27 @@ class Simulation:
         rec_fired = np.zeros((n_ticks, B, N), bool) if want_fired else empty3(np.bool_)
         motor = np.zeros((n_ticks, B, 2), np.int64)
         act = np.ones((n_ticks, B), bool) if active is None else np.broadcast_to(active, (n_ticks, B)).copy()
-        overflow = np.zeros((B, 3), np.int64)
-        run_busbice(
-            acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr, self.network.post,
-            self._w_int, model.order == "synchronous", self._left, self._right, self._reset_cells,
-            act, shared_ptr, shared_cell, inst_ptr, inst_cell, inj_ptr, inj_cell, inj_val,
-            clamp_cell, clamp_val, headroom, rec, rec_state, rec_fired, motor, overflow,
-        )
+        common = (self._left, self._right, self._reset_cells, act, shared_ptr, shared_cell, inst_ptr, inst_cell,
+                  inj_ptr, inj_cell, inj_val.astype(acc.dtype), clamp_cell, clamp_val.astype(acc.dtype), headroom,
+                  rec, rec_state, rec_fired, motor)
+        synchronous = model.order == "synchronous"
+        if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel:
+            in_ptr, in_pre, in_w, in_split, out_w = self._csc
+            overflow = np.zeros(((B + 63) // 64, 3), np.int64)
+            run_busbice_lanes(acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w, in_split,
+                              self.network.indptr, self.network.post, out_w, synchronous, *common, overflow)
+        else:
+            overflow = np.zeros((B, 3), np.int64)
+            run_busbice(acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr,
+                        self.network.post, self._w_int, synchronous, *common, overflow)
+            overflow[:, 2] = np.arange(B)
         bad = np.flatnonzero(overflow[:, 0] >= 0)
         if bad.size:
-            b = int(bad[0])
-            t, i, v = (int(x) for x in overflow[b])
-            self.tick += t
+            t, i, b = (int(x) for x in overflow[bad[0]])
             raise SimulationError(
-                f"busbice accumulator of {self.network.cells[i]} in instance {b} reached {v} before tick "
-                f"{self.tick}: the next tick could overflow {acc.dtype}; state is kept as of tick {self.tick}"
-                + ("; use dtype int64" if acc.dtype == np.int32 else "")
+                f"busbice accumulator of {self.network.cells[i]} in instance {b} left the safe {acc.dtype} range "
+                f"{self.tick + t} ticks in: the next tick could overflow, so the run stopped "
+                f"(reset the simulation{'; use dtype int64' if acc.dtype == np.int32 else ''})"
             )
         self.tick += n_ticks
         return {"state": rec_state if record_cells is not None else None,
@@ -354,3 +365,17 @@ class Simulation:
                 rec_fired[t] = fired
             self.tick += 1
         return {"state": rec_state, "fired": rec_fired, "motor": motor}
+
+
+def _csc_arrays(network: Network, dtype):
+    """In-edges by post cell, pre sorted; ``split[i]`` = first in-edge with pre > i."""
+    order = np.lexsort((network.pre, network.post))
+    post_sorted = network.post[order]
+    in_pre = network.pre[order]
+    w = np.rint(network.weight).astype(dtype)
+    n = network.n_cells
+    in_ptr = np.zeros(n + 1, np.int64)
+    np.cumsum(np.bincount(post_sorted, minlength=n), out=in_ptr[1:])
+    not_after = in_pre <= post_sorted
+    split = in_ptr[:-1] + np.bincount(post_sorted[not_after], minlength=n)
+    return in_ptr, in_pre, w[order], split.astype(np.int64), w

@@ -85,7 +85,8 @@ class BusbiceModel(NeuronModel):
 
     def init_state(self, params, n_instances):
         n = params["threshold"].size
-        return {"acc": np.zeros((n_instances, n), dtype=self.dtype)}
+        # Fortran order: instances innermost, as the lane-parallel kernel wants it.
+        return {"acc": np.zeros((n_instances, n), dtype=self.dtype, order="F")}
 
     def randomize(self, params, state, rng):
         """Uniform integers in [-threshold, threshold] for cells that can fire, 0 for muscles."""
@@ -169,6 +170,8 @@ def run_busbice(
         a = acc[b]
         fired = np.zeros(n_cells, dtype=np.bool_)
         fired_list = np.empty(n_cells, dtype=np.int64)
+        stim_mark = np.zeros(n_cells, dtype=np.bool_)
+        stim_list = np.empty(n_cells, dtype=np.int64)
         overflow[b, 0] = -1
         for t in range(n_ticks):
             if not active[t, b]:
@@ -191,7 +194,7 @@ def run_busbice(
                 if av > headroom and overflow[b, 0] < 0:
                     overflow[b, 0] = t
                     overflow[b, 1] = i
-                    overflow[b, 2] = v
+                    overflow[b, 2] = b
                 f = can_fire[i] and av > threshold[i]
                 fired[i] = f
                 if f:
@@ -199,21 +202,30 @@ def run_busbice(
                     n_fired += 1
             if overflow[b, 0] >= 0:
                 break
-            # 2. electrode-fired cells deliver to cells that did not fire.
+            # 2. electrode-fired cells deliver to cells that did not fire (S is a set: a cell
+            #    named twice in one tick counts once).
+            n_stim = 0
             for k in range(shared_ptr[t], shared_ptr[t + 1]):
                 s = shared_cell[k]
-                for e in range(indptr[s], indptr[s + 1]):
-                    i = post[e]
-                    if not fired[i]:
-                        a[i] += weight[e]
+                if not stim_mark[s]:
+                    stim_mark[s] = True
+                    stim_list[n_stim] = s
+                    n_stim += 1
             if use_inst:
                 q = t * n_inst + b
                 for k in range(inst_ptr[q], inst_ptr[q + 1]):
                     s = inst_cell[k]
-                    for e in range(indptr[s], indptr[s + 1]):
-                        i = post[e]
-                        if not fired[i]:
-                            a[i] += weight[e]
+                    if not stim_mark[s]:
+                        stim_mark[s] = True
+                        stim_list[n_stim] = s
+                        n_stim += 1
+            for k in range(n_stim):
+                s = stim_list[k]
+                stim_mark[s] = False
+                for e in range(indptr[s], indptr[s + 1]):
+                    i = post[e]
+                    if not fired[i]:
+                        a[i] += weight[e]
             # 3. fired cells restart from zero, then every fired cell delivers its weights;
             #    a fired target keeps only input from cells later in the sweep (file order).
             for k in range(n_fired):
@@ -247,3 +259,190 @@ def run_busbice(
 
 
 register_model(BusbiceModel())
+
+
+# ----------------------------------------------------------------------------------------
+# Lane-parallel kernel for large batches: the same rule, SIMD across instances.
+#
+# State is stored cells-major, instances innermost (``accT``: (N, B) C-contiguous; the
+# Simulation exposes it as an (B, N) view). Each cell pulls from its in-edges (CSC by post,
+# pre sorted so in-edges from earlier and later cells form two runs) with a 0/-1 fired mask:
+# ``sum += w & mask`` vectorises over a block of instances, which beats event-driven scatter
+# once a block is wide enough for SIMD (many more edges per instance, but 16 lanes at once
+# and no unpredictable branches). Blocks of instances are independent and run in parallel.
+# ----------------------------------------------------------------------------------------
+
+LANE_BLOCK = 64
+
+
+@nb.njit(cache=True, parallel=True, boundscheck=False)
+def run_busbice_lanes(
+    accT,  # (N, B) int32/int64, updated in place
+    threshold,  # (N,) int64
+    can_fire,  # (N,) bool
+    in_ptr,  # (N+1,) int64 CSC by post
+    in_pre,  # (E,) int64, sorted within each cell
+    in_w,  # (E,) same dtype as accT
+    in_split,  # (N,) int64: first in-edge whose pre > cell (later in update order)
+    out_ptr,  # (N+1,) CSR by pre (for electrode pushes)
+    out_post,  # (E,) int64
+    out_w,  # (E,) same dtype as accT
+    synchronous,
+    left,
+    right,
+    reset_cells,
+    active,  # (T, B) bool
+    shared_ptr,
+    shared_cell,
+    inst_ptr,  # (T*B+1,) or length 1
+    inst_cell,
+    inject_ptr,
+    inject_cell,
+    inject_value,
+    clamp_cell,
+    clamp_value,
+    headroom,
+    rec_cells,
+    rec_state,  # (T, B, R) or (0,0,0)
+    rec_fired,  # (T, B, N) or (0,0,0)
+    motor,  # (T, B, 2) int64
+    overflow,  # (n_blocks, 3) out: tick, cell, instance (tick -1 if none)
+):
+    n_cells, n_inst = accT.shape
+    n_ticks = active.shape[0]
+    n_blocks = (n_inst + LANE_BLOCK - 1) // LANE_BLOCK
+    use_inst = inst_ptr.shape[0] > 1
+    zero = accT.dtype.type(0)
+    for blk in nb.prange(n_blocks):
+        b0 = blk * LANE_BLOCK
+        b1 = min(n_inst, b0 + LANE_BLOCK)
+        L = b1 - b0
+        a = np.ascontiguousarray(accT[:, b0:b1])  # contiguous lanes vectorise; written back below
+        f = np.zeros((n_cells, L), dtype=accT.dtype)  # 0 or -1 (all bits set)
+        e = np.zeros((n_cells, L), dtype=accT.dtype)  # electrode-fired mask
+        stim = np.zeros((n_cells, L), dtype=accT.dtype)
+        early = np.zeros(L, dtype=accT.dtype)
+        late = np.zeros(L, dtype=accT.dtype)
+        act = np.zeros(L, dtype=accT.dtype)
+        marked = np.zeros(n_cells, dtype=np.bool_)
+        any_fired = np.zeros(n_cells, dtype=np.bool_)
+        union = np.empty(n_cells, dtype=np.int64)
+        overflow[blk, 0] = -1
+        for t in range(n_ticks):
+            for l in range(L):
+                act[l] = -1 if active[t, b0 + l] else 0
+            for k in range(inject_ptr[t], inject_ptr[t + 1]):
+                c = inject_cell[k]
+                for l in range(L):
+                    a[c, l] += inject_value[k] & act[l]
+            for k in range(clamp_cell.shape[0]):
+                for l in range(L):
+                    a[clamp_cell[k], l] = clamp_value[k]
+            # 1. fired masks and the overflow guard
+            bad = False
+            for i in range(n_cells):
+                thr = threshold[i]
+                cf = can_fire[i]
+                anyf = zero
+                for l in range(L):
+                    v = a[i, l]
+                    av = v if v >= 0 else -v
+                    bad |= av > headroom
+                    fl = -1 if (cf and av > thr) else 0
+                    f[i, l] = fl
+                    anyf |= fl
+                any_fired[i] = anyf != 0
+            if bad:
+                for i in range(n_cells):
+                    for l in range(L):
+                        v = a[i, l]
+                        if (v if v >= 0 else -v) > headroom and overflow[blk, 0] < 0:
+                            overflow[blk, 0] = t
+                            overflow[blk, 1] = i
+                            overflow[blk, 2] = b0 + l
+                break
+            # 2. electrode input: push from the union of electrode-fired cells of the block
+            n_union = 0
+            for k in range(shared_ptr[t], shared_ptr[t + 1]):
+                s = shared_cell[k]
+                for l in range(L):
+                    e[s, l] = -1
+                if not marked[s]:
+                    marked[s] = True
+                    union[n_union] = s
+                    n_union += 1
+            if use_inst:
+                for l in range(L):
+                    q = t * n_inst + b0 + l
+                    for k in range(inst_ptr[q], inst_ptr[q + 1]):
+                        s = inst_cell[k]
+                        e[s, l] = -1
+                        if not marked[s]:
+                            marked[s] = True
+                            union[n_union] = s
+                            n_union += 1
+            for u in range(n_union):
+                s = union[u]
+                for k in range(out_ptr[s], out_ptr[s + 1]):
+                    i = out_post[k]
+                    w = out_w[k]
+                    for l in range(L):
+                        stim[i, l] += w & e[s, l]
+            # 3. each cell pulls from its in-edges (earlier cells, then later cells)
+            for i in range(n_cells):
+                for l in range(L):
+                    early[l] = zero
+                    late[l] = zero
+                # (an in-edge whose pre fired in no lane of the block adds nothing: skip it)
+                for k in range(in_ptr[i], in_split[i]):
+                    j = in_pre[k]
+                    if any_fired[j]:
+                        w = in_w[k]
+                        for l in range(L):
+                            early[l] += w & f[j, l]
+                for k in range(in_split[i], in_ptr[i + 1]):
+                    j = in_pre[k]
+                    if any_fired[j]:
+                        w = in_w[k]
+                        for l in range(L):
+                            late[l] += w & f[j, l]
+                for l in range(L):
+                    fi = f[i, l]
+                    old = a[i, l]
+                    kept = (late[l] + (early[l] & fi)) if synchronous else late[l]
+                    new = (kept & fi) | ((old + early[l] + late[l] + stim[i, l]) & ~fi)
+                    a[i, l] = (new & act[l]) | (old & ~act[l])
+            for u in range(n_union):
+                s = union[u]
+                marked[s] = False
+                for l in range(L):
+                    e[s, l] = zero
+                for k in range(out_ptr[s], out_ptr[s + 1]):
+                    i = out_post[k]
+                    for l in range(L):
+                        stim[i, l] = zero
+            for k in range(clamp_cell.shape[0]):
+                for l in range(L):
+                    a[clamp_cell[k], l] = clamp_value[k]
+            # 4. motor readout and reset
+            for l in range(L):
+                total_l = 0
+                total_r = 0
+                for k in range(left.shape[0]):
+                    total_l += a[left[k], l]
+                for k in range(right.shape[0]):
+                    total_r += a[right[k], l]
+                motor[t, b0 + l, 0] = total_l & act[l]
+                motor[t, b0 + l, 1] = total_r & act[l]
+            for k in range(reset_cells.shape[0]):
+                for l in range(L):
+                    a[reset_cells[k], l] = a[reset_cells[k], l] & ~act[l]
+            if rec_state.shape[0] > 0:
+                for l in range(L):
+                    for r in range(rec_cells.shape[0]):
+                        rec_state[t, b0 + l, r] = a[rec_cells[r], l]
+            if rec_fired.shape[0] > 0:
+                for l in range(L):
+                    for i in range(n_cells):
+                        rec_fired[t, b0 + l, i] = f[i, l] != 0 and act[l] != 0
+        accT[:, b0:b1] = a
