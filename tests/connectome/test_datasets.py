@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from worminator.connectome import datasets, load
-from worminator.connectome.types import Connectome
+from worminator.connectome.types import CellInfo, Connectome
 from worminator.errors import ConnectomeError, WorminatorError
 
 BUSBICE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "busbice2014"
@@ -165,6 +165,19 @@ def test_cect_dataset_loads_with_both_classes(name):
 
 
 @needs_cect
+@pytest.mark.parametrize("name", [d.name for d in datasets.list_datasets() if d.needs_extra == "cect"])
+def test_every_cect_dataset_loads(name):
+    t = time.perf_counter()
+    c = datasets.load_dataset(name)
+    assert time.perf_counter() - t < 5
+    assert c.name == name and c.n_cells > 50
+    assert set(np.unique(c.synapse_class)) == {"chemical", "electrical"}
+    assert np.isfinite(c.weight).all() and (c.weight > 0).all()
+    # cect's names are the annotation table's names: every cell is annotated
+    assert all(c.info[x] != CellInfo() for x in c.cells)
+
+
+@needs_cect
 def test_cook2019_herm_whole_animal():
     c = load("cook2019-herm")
     kinds = c.summary()["cells_by_kind"]
@@ -231,6 +244,7 @@ def test_bundled_close_to_busbice(celegans):
     assert r.shared_order_agrees
     assert len(r.edges_only_a) < 20 and len(r.edges_only_b) < 20
     assert len(r.weight_differences) < 0.06 * r.n_edges_b
+    assert r.n_weight_differences_to_muscles > len(r.weight_differences) / 2
     assert r.n_same_weight > 0.9 * r.n_edges_b
     # GABA junctions are negative in both, never sign-flipped
     assert all(x * y > 0 for *_, x, y in r.weight_differences)

@@ -69,10 +69,13 @@ _VARSHNEY = ("Varshney LR, Chen BL, Paniagua E, Hall DH, Chklovskii DB (2011) St
              "7:e1001066. doi:10.1371/journal.pcbi.1001066")
 _DURBIN = "Durbin RM (1987) Studies on the development and organisation of the nervous system of Caenorhabditis elegans. PhD thesis, University of Cambridge"
 
-# Only the readers that work offline from cect's own files and carry both chemical
-# synapses and gap junctions: contactomes (Brittin, Yim), extrasynaptic (Bentley,
-# Ripoll-Sanchez), functional (Randi/WormNeuroAtlas) and model readers are left out, and
-# so are White_A/White_L4, which have no cached copy and whose readers fail offline.
+# The cect readers that work offline from cect's own files and carry both chemical
+# synapses and gap junctions. Left out: contactomes (Brittin, Yim), extrasynaptic
+# (Bentley, Ripoll-Sanchez), functional (WormNeuroAtlas/Randi), model networks (Gleeson,
+# Olivares, Haspel & O'Donovan), the neurotransmitter-split copies of Cook 2019
+# (OpenWormUnified, Wang 2024) and the OpenWorm spreadsheets (the bundled dataset's
+# source). Most load from cect's shipped JSON cache; White_A/White_L4 have none and are
+# read from their CSV (fast).
 _WITVLIET_STAGES = {1: "L1", 2: "L1", 3: "L1", 4: "L1", 5: "L2", 6: "L3", 7: "adult", 8: "adult"}
 _CECT_DATASETS: tuple[_CectDataset, ...] = (
     _CectDataset("cook2019-herm", "Cook2019HermReader",
@@ -93,6 +96,12 @@ _CECT_DATASETS: tuple[_CectDataset, ...] = (
     _CectDataset("white1986-whole", "White_whole",
                  "White et al. 1986 as reanalysed by Varshney et al. 2011, with the pharynx; "
                  "weights are synapse counts", f"{_WHITE}; {_VARSHNEY}", ("white1986",)),
+    _CectDataset("white1986-a", "White_A",
+                 "White et al. 1986 adult (A, N2U series) animal, from cect's "
+                 "aconnectome_white_1986_A.csv", _WHITE),
+    _CectDataset("white1986-l4", "White_L4",
+                 "White et al. 1986 L4 (JSH series) animal, from cect's "
+                 "aconnectome_white_1986_L4.csv", _WHITE),
     _CectDataset("white1986-jsh", "DurbinJSHDataReader",
                  "White et al. 1986 JSH (L4) animal from Durbin's neurodata.txt",
                  f"{_WHITE}; {_DURBIN}"),
@@ -306,6 +315,9 @@ class ConnectomeComparison:
     weight_differences: list[tuple[str, str, float, float]] = field(default_factory=list)
     n_same_weight: int = 0
     shared_order_agrees: bool = True
+    #: how many of ``weight_differences`` end on a muscle (neuromuscular junctions), by
+    #: ``a``'s annotation
+    n_weight_differences_to_muscles: int = 0
 
     @property
     def identical(self) -> bool:
@@ -335,7 +347,8 @@ class ConnectomeComparison:
             f"- edges in both: {n_common}; same weight: {self.n_same_weight}; "
             f"different weight: {len(self.weight_differences)}"
             + (f" (|difference| median {_num(float(np.median(abs_diff)))}, max "
-               f"{_num(max(abs_diff))}; sign differs: {sign_flips})" if abs_diff else ""),
+               f"{_num(max(abs_diff))}; onto muscles: {self.n_weight_differences_to_muscles}; "
+               f"sign differs: {sign_flips})" if abs_diff else ""),
             f"- update order of the shared cells: {'the same' if self.shared_order_agrees else 'differs'}",
         ]
         if self.cells_only_a:
@@ -382,6 +395,7 @@ def compare_connectomes(a: Connectome, b: Connectome) -> ConnectomeComparison:
         weight_differences=diffs,
         n_same_weight=sum(1 for k, x in wa.items() if wb.get(k) == x),
         shared_order_agrees=shared_a == shared_b,
+        n_weight_differences_to_muscles=sum(1 for _, q, *_ in diffs if a.info[q].kind == "muscle"),
     )
 
 
