@@ -15,7 +15,9 @@ from worminator.connectome import datasets, load
 from worminator.connectome.types import CellInfo, Connectome
 from worminator.errors import ConnectomeError, WorminatorError
 
-BUSBICE = Path(__file__).resolve().parents[3] / "shared" / "reference" / "busbice2014"
+REPO = Path(__file__).resolve().parents[2]
+BUSBICE = REPO.parent / "shared" / "reference" / "busbice2014"
+BUILD_SCRIPT = REPO / "scripts" / "build_celegans_dataset.py"
 HAVE_CECT = importlib.util.find_spec("cect") is not None
 needs_cect = pytest.mark.skipif(not HAVE_CECT, reason="cect not installed")
 needs_busbice = pytest.mark.skipif(not BUSBICE.is_dir(), reason="shared reference folder absent")
@@ -110,6 +112,22 @@ def test_provenance_sidecar():
     assert "MIT" in meta["source"]["licence"]
     assert meta["build_command"].startswith("python scripts/build_celegans_dataset.py")
     assert meta["counts"]["cells"] == 397
+
+
+@needs_cect
+@pytest.mark.skipif(not BUILD_SCRIPT.exists(), reason="not a source checkout")
+def test_shipped_data_is_what_the_build_script_makes():
+    # The data files are generated; this keeps them and the script in step (the script's
+    # output is byte-for-byte reproducible for a given cect).
+    spec = importlib.util.spec_from_file_location("build_celegans_dataset", BUILD_SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    files = module.render(module.cect_dir())
+    data = resources.files("worminator.connectome").joinpath("data")
+    assert set(files) == {"celegans_cells.txt", "celegans_edges.csv.gz", "celegans.json",
+                          "cell_annotations.csv.gz", "cell_annotations.json"}
+    for name, blob in files.items():
+        assert data.joinpath(name).read_bytes() == blob, f"{name} is out of date: rerun {BUILD_SCRIPT.name}"
 
 
 # -- names, listing, errors -------------------------------------------------------------------

@@ -36,6 +36,9 @@ def test_globs(c):
     assert names(c, "VD*") == {f"VD{i}" for i in range(1, 14)}
     assert names(c, "DD?") == {f"DD{i}" for i in range(1, 7)}
     assert names(c, "MDL0[1-3]") == {"MDL01", "MDL02", "MDL03"}
+    # the data spells DD1, Cook et al. DD01: a glob matches either spelling
+    assert names(c, "DD0?") == {f"DD{i}" for i in range(1, 7)}
+    assert names(c, "VD1?") == {"VD10", "VD11", "VD12", "VD13"}
 
 
 def test_groups_with_and_without_at(c):

@@ -6,7 +6,8 @@ tokens. A token is, tried in this order:
 1. an exact cell name (``AVAL``);
 2. ``@group``: a group of ``groups.derive_groups`` (``@gaba``, ``@table1-gaba``); a glob
    after the ``@`` matches group names (``@table1-*``);
-3. a glob over cell names (``VD*``, ``DD?``, ``MDL[01]?``);
+3. a glob over cell names (``VD*``, ``MDL[01]?``); it may match any spelling of a name,
+   so ``DD0?`` finds DD1..DD6 where the data writes them unpadded;
 4. a group name without the ``@`` (``gaba``, ``nose-touch``; case-insensitive);
 5. a cell class, where no cell has that exact name (``DD`` -> DD1..DD6, ``RME`` -> RMED,
    RMEL, RMER, RMEV; ``AVL`` stays the single cell AVL);
@@ -86,7 +87,7 @@ class _Resolver:
         self.where = connectome.source or connectome.name
         self._groups: dict[str, tuple[str, ...]] | None = None
         self._classes: dict[str, tuple[str, ...]] | None = None
-        self._variants: dict[str, str] | None = None
+        self._spellings: list[list[str]] | None = None
 
     @property
     def groups(self) -> dict[str, tuple[str, ...]]:
@@ -103,6 +104,15 @@ class _Resolver:
 
             self._classes = classes(self.c)
         return self._classes
+
+    @property
+    def spellings(self) -> list[list[str]]:
+        """Per cell, its name and other spellings: a glob may match any (``DD0?``, DD1)."""
+        if self._spellings is None:
+            from worminator.connectome.annotations import name_variants
+
+            self._spellings = [name_variants(c) for c in self.c.cells]
+        return self._spellings
 
     def _variant(self, token: str) -> str | None:
         from worminator.connectome.annotations import name_variants
@@ -143,7 +153,8 @@ class _Resolver:
                 return [index[c] for g in hits for c in self.groups[g]]
             return [index[c] for c in self._group(name, explicit=True)]
         if _GLOB_CHARS & set(token):
-            hits = [i for i, c in enumerate(self.c.cells) if fnmatch.fnmatchcase(c, token)]
+            hits = [i for i, spellings in enumerate(self.spellings)
+                    if any(fnmatch.fnmatchcase(s, token) for s in spellings)]
             if not hits:
                 raise SelectionError(f"pattern {token!r} matches no cell in {self.where}")
             return hits
