@@ -19,6 +19,7 @@ from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
 from worminator.models.busbice import BusbiceModel, run_busbice, run_busbice_lanes
+from worminator.models.lif import LIFModel, run_lif
 
 #: batches at least this wide use the lane-parallel (SIMD across instances) busbice kernel.
 LANE_KERNEL_MIN_BATCH = 16
@@ -239,7 +240,32 @@ class Simulation:
         if self._fused_busbice and not any(s.instances is not None for _, s in inject + clamps):
             if not clamps or all(on.size == n_ticks for on, _ in clamps):
                 return self._advance_fused_busbice(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+        if (self._allow_fused and isinstance(self.network.single_model, LIFModel) and not inject and not clamps
+                and active is None):
+            return self._advance_fused_lif(n_ticks, fire_events, record_cells, want_fired)
         return self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+
+    def _advance_fused_lif(self, n_ticks, fire_events, record_cells, want_fired):
+        B, N = self.n_instances, self.network.n_cells
+        p, st = self.network.populations[0].params, self._state[0]
+        shared_ptr, shared_cell, inst_ptr, inst_cell = fire_csr(n_ticks, B, fire_events)
+        rec = record_cells if record_cells is not None else np.zeros(0, np.int64)
+        rec_v = np.zeros((n_ticks, B, rec.size)) if record_cells is not None else empty3(np.float64)
+        need_spikes = want_fired or self.network.readout is not None
+        rec_spikes = np.zeros((n_ticks, B, N), bool) if need_spikes else empty3(np.bool_)
+        counts = np.zeros((B, N), np.int64)
+        run_lif(st["v"], st["i_ext"], st["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
+                p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
+                self.network.indptr, self.network.post, self.network.weight,
+                shared_ptr, shared_cell, inst_ptr, inst_cell, rec, rec_v, rec_spikes, counts)
+        motor = np.zeros((n_ticks, B, 2))
+        if self.network.readout is not None:
+            motor[:, :, 0] = rec_spikes[:, :, self._left].sum(axis=2)
+            motor[:, :, 1] = rec_spikes[:, :, self._right].sum(axis=2)
+        self.spike_count = counts
+        self.tick += n_ticks
+        return {"state": rec_v if record_cells is not None else None,
+                "fired": rec_spikes if want_fired else None, "motor": motor}
 
     def _advance_fused_busbice(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
         B, N = self.n_instances, self.network.n_cells

@@ -122,6 +122,8 @@ def run_lif(
     shared_cell,
     inst_ptr,  # (T*B+1,) per (tick, instance), or length 1
     inst_cell,
+    rec_cells,  # (R,) int64 cells whose v is recorded
+    rec_v,  # (T, B, R) float64 or (0, 0, 0)
     rec_spikes,  # (T, B, N) bool or (0, 0, 0)
     spike_count,  # (B, N) int64 out: spikes per cell over the run
 ):
@@ -132,6 +134,8 @@ def run_lif(
     for b in nb.prange(n_inst):
         vb = v[b]
         fired_list = np.empty(n_cells, dtype=np.int64)
+        stim_mark = np.zeros(n_cells, dtype=np.bool_)
+        stim_list = np.empty(n_cells, dtype=np.int64)
         for t in range(n_ticks):
             n_fired = 0
             for i in range(n_cells):
@@ -148,16 +152,27 @@ def run_lif(
                 j = fired_list[k]
                 for e in range(indptr[j], indptr[j + 1]):
                     vb[post[e]] += weight_scale[post[e]] * weight[e]
+            # electrode-fired cells deliver too (a set: a cell named twice counts once)
+            n_stim = 0
             for k in range(shared_ptr[t], shared_ptr[t + 1]):
                 s = shared_cell[k]
-                for e in range(indptr[s], indptr[s + 1]):
-                    vb[post[e]] += weight_scale[post[e]] * weight[e]
+                if not stim_mark[s]:
+                    stim_mark[s] = True
+                    stim_list[n_stim] = s
+                    n_stim += 1
             if use_inst:
                 q = t * n_inst + b
                 for k in range(inst_ptr[q], inst_ptr[q + 1]):
                     s = inst_cell[k]
-                    for e in range(indptr[s], indptr[s + 1]):
-                        vb[post[e]] += weight_scale[post[e]] * weight[e]
+                    if not stim_mark[s]:
+                        stim_mark[s] = True
+                        stim_list[n_stim] = s
+                        n_stim += 1
+            for k in range(n_stim):
+                s = stim_list[k]
+                stim_mark[s] = False
+                for e in range(indptr[s], indptr[s + 1]):
+                    vb[post[e]] += weight_scale[post[e]] * weight[e]
             for k in range(n_fired):
                 j = fired_list[k]
                 vb[j] = v_reset[j]
@@ -165,6 +180,9 @@ def run_lif(
                 spike_count[b, j] += 1
                 if rec_spikes.shape[0] > 0:
                     rec_spikes[t, b, j] = True
+            if rec_v.shape[0] > 0:
+                for r in range(rec_cells.shape[0]):
+                    rec_v[t, b, r] = vb[rec_cells[r]]
 
 
 register_model(LIFModel())
