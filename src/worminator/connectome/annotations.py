@@ -94,8 +94,10 @@ def derive_class(name: str, population: Iterable[str]) -> str:
     m = _NUMBERED_RE.match(name)
     if m:
         return m.group(1)
-    names = population if isinstance(population, (set, frozenset, dict)) else set(population)
-    stems = _stems(names)
+    # A frozenset goes through _stems_cached without being copied: callers that derive
+    # many classes against one population (``classes``) pass one.
+    names = population if isinstance(population, frozenset) else frozenset(population)
+    stems = _stems_cached(names)
     stem = _stem(name, names)
     if len(stem) > 2 and stem[-1] in "DV":
         opposite = stem[:-1] + ("V" if stem[-1] == "D" else "D")
@@ -110,11 +112,6 @@ def _stem(name: str, names: set | frozenset | dict) -> str:
         if partner in names:
             return name[:-1]
     return name
-
-
-def _stems(names) -> frozenset[str]:
-    key = frozenset(names)
-    return _stems_cached(key)
 
 
 @functools.lru_cache(maxsize=16)
@@ -231,13 +228,13 @@ def cell_class(connectome: Connectome, name: str) -> str:
     cls = connectome.info[name].extra.get("class")
     if cls:
         return cls
-    return derive_class(name, connectome.index)
+    return derive_class(name, frozenset(connectome.cells))
 
 
 def classes(connectome: Connectome) -> dict[str, tuple[str, ...]]:
     """class -> member cells (connectome order) for every class in ``connectome``."""
     out: dict[str, list[str]] = {}
-    population = connectome.index
+    population = frozenset(connectome.cells)
     for name in connectome.cells:
         cls = connectome.info[name].extra.get("class") or derive_class(name, population)
         out.setdefault(cls, []).append(name)
