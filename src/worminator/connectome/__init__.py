@@ -5,7 +5,6 @@ bundled default; ``worminator datasets`` lists the others) or a path to a file i
 ``readers.read_connectome`` understands.
 """
 
-from __future__ import annotations
 
 from pathlib import Path
 

@@ -234,7 +234,6 @@ class Simulation:
         return fire_events, inject, clamps
 
     def _advance(self, n_ticks, events, active, record_cells, want_fired):
-        B, N = self.n_instances, self.network.n_cells
         fire_events, inject, clamps = self._stimulus_events(n_ticks)
         fire_events = fire_events + events
         if self._fused_busbice and not any(s.instances is not None for _, s in inject + clamps):

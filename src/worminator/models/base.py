@@ -81,7 +81,11 @@ class NeuronModel(ABC):
         target[rows, local_index] = np.asarray(value, dtype=target.dtype)
 
     def randomize(self, params: dict, state: dict, rng: np.random.Generator) -> None:
-        """Draw a random sub-threshold initial state (a source of variation between instances)."""
+        """Draw a random sub-threshold initial state (a source of variation between instances).
+
+        The default keeps the resting state; models override it.
+        """
+        return None
 
     def describe(self) -> str:
         return (self.__doc__ or self.name).strip().splitlines()[0]

@@ -1,0 +1,58 @@
+"""``worminator simulate``: run a connectome open loop under an electrode schedule."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from worminator.cli.common import add_source_argument, load_source
+from worminator.errors import ConfigError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("simulate", help="simulate a connectome under an electrode schedule; save the recording")
+    add_source_argument(p)
+    p.add_argument("--model", default="busbice", help="neuron model (busbice, lif; default busbice)")
+    p.add_argument("--stimulus", metavar="SCHEDULE.csv", type=Path,
+                   help="CSV with columns tick,neuron (optional instance): each row fires that neuron by electrode")
+    p.add_argument("--ticks", type=int, required=True, metavar="N", help="number of ticks to run")
+    p.add_argument("--out", type=Path, required=True, metavar="REC.npz",
+                   help="recording to write (.npz; .parquet for a table)")
+    p.add_argument("--order", choices=("file", "synchronous"), default="file",
+                   help="busbice update order (default: file, the original's sweep)")
+    p.add_argument("--motor-readout", choices=("published", "corrected"), default="published",
+                   help="Busbice's muscle lists as published (MDL21/MVL21 on the right list) or corrected")
+    p.add_argument("--instances", type=int, default=1, metavar="B", help="batch size (default 1)")
+    p.add_argument("--dtype", choices=("int32", "int64"), default="int64", help="busbice accumulator type")
+    p.add_argument("--dt", dest="dt_s", type=float, default=None, metavar="SECONDS", help="tick duration")
+    p.add_argument("--record", metavar="CELLS", default=None,
+                   help="cells to record (names, globs, groups; default every cell)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    import numpy as np
+
+    from worminator.engine import Schedule, Simulation, compile_network
+    from worminator.models.busbice import BusbiceModel
+
+    if args.ticks < 0:
+        raise ConfigError(f"--ticks must be >= 0, got {args.ticks}")
+    if args.out.suffix not in (".npz", ".parquet"):
+        raise ConfigError(f"--out {args.out}: use a .npz or .parquet file name")
+    connectome = load_source(args)
+    model = BusbiceModel(order=args.order, dtype=np.dtype(args.dtype)) if args.model == "busbice" else args.model
+    net = compile_network(connectome, model, readout=args.motor_readout, dt_s=args.dt_s, order=args.order)
+    schedule = Schedule.from_csv(args.stimulus, net) if args.stimulus else None
+    sim = Simulation(net, args.instances)
+    if args.record:
+        sim.record(args.record)
+    rec = sim.run(args.ticks, schedule)
+    rec.meta.update({"source": str(connectome.source), "model": args.model, "order": args.order,
+                     "motor_readout": args.motor_readout})
+    if args.out.suffix == ".npz" and args.instances == 1:
+        rec = rec.instance(0)  # (ticks x cells), the reference trace's layout
+    rec.save(args.out)
+    fired = int(rec.fired.sum()) if rec.fired is not None else 0
+    print(f"simulated {args.ticks} ticks of {len(net.cells)} cells x {args.instances} instance(s) "
+          f"({args.model}, order {args.order}); {fired} spikes; wrote {args.out}")
+    return 0
