@@ -1,0 +1,5 @@
+import sys
+
+from worminator.cli import main
+
+sys.exit(main())
