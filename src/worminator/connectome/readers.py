@@ -14,7 +14,8 @@ graphml        .graphml                        GraphML (NetworkX ``read_graphml`
 gexf           .gexf                           GEXF 1.1/1.2/1.3 (NetworkX ``read_gexf``)
 gml            .gml                            GML (NetworkX ``parse_gml``)
 json           .json                           node-link JSON (``{"nodes", "edges"|"links"}``),
-                                               also adjacency and Cytoscape JSON, sniffed
+                                               also adjacency and Cytoscape JSON, sniffed;
+                                               directed unless it says otherwise
 pajek          .net, .paj                      Pajek (NetworkX ``parse_pajek``)
 edgelist       .edgelist, .edges, .txt         whitespace lines ``pre post weight [class]`` or
                                                ``pre post {'weight': 2, ...}``; ``#`` comments
@@ -26,7 +27,8 @@ xml            .xml                            sniffed: NeuroML, GraphML or GEXF
 Conventions shared by every format:
 
 - Cells keep the order in which the file lists them (the busbice update order). Formats
-  without a node list (edge lists, CSV) list cells in order of first appearance.
+  without a node list (edge lists, CSV) list cells in order of first appearance, and strip
+  names of surrounding whitespace (``A, B, 1`` is a valid CSV row).
 - In GraphML, GEXF and GML, nodes are named by their ``label`` attribute when every node has
   a distinct, non-empty one (Gephi and other tools write numeric ids plus a label), else by id.
 - Parallel edges (multigraphs, repeated rows) with the same synapse class are summed.
@@ -209,9 +211,29 @@ def parse_connectome(
 ) -> Connectome:
     """Parse a connectome held in memory (uncompressed) in format ``fmt``.
 
-    ``source`` labels error messages and becomes ``Connectome.source``; ``name`` is used
-    when the content names no graph. Other arguments as for :func:`read_connectome`.
+    ``data``: the file's bytes (a ``str`` is encoded as UTF-8). ``source`` labels error
+    messages and becomes ``Connectome.source``; ``name`` is used when the content names no
+    graph. Other arguments as for :func:`read_connectome`.
     """
+    try:
+        return _parse_connectome(data, fmt, source, name, weight_attr, synapse_class_attr)
+    except ConnectomeError as exc:
+        message = str(exc)
+        if "\n" not in message and "\r" not in message:
+            raise
+        # Names and header fields can hold line breaks; messages stay on one line.
+        one_line = message.replace("\r", "\\r").replace("\n", "\\n")
+        raise ConnectomeError(one_line) from None
+
+
+def _parse_connectome(
+    data: bytes | str,
+    fmt: str,
+    source: str,
+    name: str,
+    weight_attr: str,
+    synapse_class_attr: str | None,
+) -> Connectome:
     fmt_name = _canonical_format(fmt, source)
     raw = data.encode("utf-8") if isinstance(data, str) else bytes(data)
     if fmt_name == "xml":
@@ -456,31 +478,42 @@ def _parse_csv(
     weight_attr: str,
     synapse_class_attr: str | None,
 ) -> Connectome:
-    """Edge-list CSV/TSV: header row, then ``pre, post, weight[, class, ...]`` rows."""
-    lines = text.splitlines(keepends=True)
+    """Edge-list CSV/TSV: header row, then ``pre, post, weight[, class, ...]`` rows.
+
+    Lines starting with ``#`` are comments; blank rows are skipped.
+    """
+    physical_lines: list[int] = []  # physical line number of each line the csv reader gets
+
+    def data_lines() -> Iterable[str]:
+        # Universal newlines: files from old tools end lines with a bare "\r".
+        for number, line in enumerate(io.StringIO(text, newline=None), start=1):
+            if line.lstrip().startswith("#"):
+                continue
+            physical_lines.append(number)
+            yield line
+
+    def line_number() -> int:
+        return physical_lines[reader.line_num - 1] if reader.line_num else 1
+
+    first = next((ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")), "")
     delimiter = "\t" if fmt == "tsv" else ","
-    first = next((ln for ln in lines if ln.strip() and not ln.lstrip().startswith("#")), "")
     if fmt == "csv" and "," not in first:
         # Spreadsheets export ";"-separated CSV in many locales; some tools write tabs.
         delimiter = next((d for d in (";", "\t") if d in first), ",")
-    reader = csv.reader(io.StringIO(text), delimiter=delimiter)
+    reader = csv.reader(data_lines(), delimiter=delimiter)
     try:
-        header: list[str] | None = None
-        for row in reader:
-            if _is_blank_or_comment(row):
-                continue
-            header = row
-            break
+        header = next((row for row in reader if not _is_blank(row)), None)
         if header is None:
             raise ConnectomeError(f"{source}: no header row (expected pre{delimiter}post{delimiter}weight)")
         columns = _csv_columns(header, source, weight_attr, synapse_class_attr)
         pre_col, post_col, weight_col, class_col = columns
+        class_name = header[class_col].strip() if class_col is not None else None
         needed = max(c for c in columns if c is not None) + 1
         edges: list[tuple[str, str, float, str]] = []
         for row in reader:
-            if _is_blank_or_comment(row):
+            if _is_blank(row):
                 continue
-            line = reader.line_num
+            line = line_number()
             if len(row) < needed:
                 raise ConnectomeError(
                     f"{source}, line {line}: expected at least {needed} fields, found {len(row)}"
@@ -491,16 +524,18 @@ def _parse_csv(
             what = f"{source}, line {line}: edge {pre} -> {post}"
             weight = _weight_or_error(row[weight_col].strip(), what)
             raw_class = row[class_col].strip() if class_col is not None else None
-            syn = _class_or_error(raw_class, header[class_col].strip() if class_col is not None else None, what)
+            syn = _class_or_error(raw_class, class_name, what)
             if syn is not None:
                 edges.append((pre, post, weight, syn))
     except csv.Error as exc:
-        raise ConnectomeError(f"{source}, line {reader.line_num}: malformed {_PRETTY_FORMAT[fmt]} ({_one_line(exc)})") from None
+        raise ConnectomeError(
+            f"{source}, line {line_number()}: malformed {_PRETTY_FORMAT[fmt]} ({_one_line(exc)})"
+        ) from None
     return Connectome.from_edges(edges, name=name, source=source)
 
 
-def _is_blank_or_comment(row: list[str]) -> bool:
-    return not any(f.strip() for f in row) or row[0].lstrip().startswith("#")
+def _is_blank(row: list[str]) -> bool:
+    return not any(f.strip() for f in row)
 
 
 def _csv_columns(
@@ -707,7 +742,8 @@ def format_connectome(connectome: Connectome, fmt: str) -> bytes:
         lines = ["<?xml version='1.0' encoding='utf-8'?>", *nx.generate_graphml(graph)]
         return ("\n".join(lines) + "\n").encode("utf-8")
     if fmt == "gml":
-        return ("\n".join(nx.generate_gml(graph)) + "\n").encode("ascii")
+        # generate_gml escapes non-ASCII names itself (GML is an ASCII format).
+        return ("\n".join(nx.generate_gml(graph)) + "\n").encode("utf-8")
     if fmt == "gexf":
         buffer = io.BytesIO()
         nx.write_gexf(graph, buffer)
@@ -727,10 +763,14 @@ def _export_weights(connectome: Connectome) -> list[int] | list[float]:
 def _format_csv(connectome: Connectome, delimiter: str) -> bytes:
     out = io.StringIO()
     writer = csv.writer(out, delimiter=delimiter, lineterminator="\n")
+    # A row starting with "#" would read back as a comment; quoting it keeps it a row.
+    quoting_writer = csv.writer(out, delimiter=delimiter, lineterminator="\n", quoting=csv.QUOTE_ALL)
     writer.writerow(["pre", "post", "weight", "synapse_class"])
     for a, b, w, k in zip(connectome.pre, connectome.post, _export_weights(connectome),
                           connectome.synapse_class, strict=True):
-        writer.writerow([connectome.cells[a], connectome.cells[b], repr(w), str(k)])
+        pre = connectome.cells[a]
+        row = [pre, connectome.cells[b], repr(w), str(k)]
+        (quoting_writer if pre.lstrip().startswith("#") else writer).writerow(row)
     return out.getvalue().encode("utf-8")
 
 
