@@ -1,0 +1,105 @@
+"""``worminator viz``: the live web view of the closed loop (or of a saved run)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from worminator.errors import ConfigError
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "viz", help="live web view: neurons and robots side by side in a browser",
+        description="Run the closed loop live and serve a web page showing every cell's activity "
+                    "beside the robots in their arena (the paper's Figure 1), with controls to pause, "
+                    "change speed, stimulate, ablate and trace cells. Or replay a saved run.")
+    p.add_argument("source", metavar="SOURCE", nargs="?", default=None,
+                   help="dataset name (see `worminator datasets`) or connectome file; default: celegans")
+    p.add_argument("--robots", type=int, default=None, metavar="N", help="robots in the arena (default 1)")
+    p.add_argument("--model", default=None, help="neuron model (busbice, lif; default busbice)")
+    p.add_argument("--seed", type=int, default=None, help="seed of the run (default 0)")
+    p.add_argument("--arena", default=None, help="arena name or TOML file (default: paper, the 9.5 m ring)")
+    p.add_argument("--replay", type=Path, default=None, metavar="RUN.parquet",
+                   help="replay a run saved by `worminator run` instead of running live")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="interface to listen on (default 127.0.0.1; anything else exposes the view, "
+                        "which has no authentication, to the network)")
+    p.add_argument("--port", type=int, default=8765, help="TCP port (default 8765; 0 picks a free one)")
+    p.add_argument("--layout", choices=("arbitrary", "class", "body"), default="arbitrary",
+                   help="first layout of the neurons (the page can switch): a grid in arbitrary order "
+                        "as in the paper (default), bands by class, or body position where known")
+    p.add_argument("--speed", type=float, default=1.0, metavar="X",
+                   help="simulated seconds per wall-clock second (default 1: real time)")
+    p.add_argument("--paused", action="store_true", help="start paused")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second sent to each viewer (default 30)")
+    p.add_argument("--open", action="store_true", help="open the page in a web browser")
+    p.set_defaults(func=run)
+
+
+def _driver(args):
+    from worminator.viz.driver import LiveDriver, ReplayDriver
+
+    if args.replay is not None:
+        given = [f"--{n}" for n in ("robots", "model", "seed", "arena") if getattr(args, n) is not None]
+        if args.source is not None:
+            given.insert(0, "SOURCE")
+        if given:
+            raise ConfigError(f"--replay takes the run's settings from its file; drop {', '.join(given)}")
+        if not args.replay.is_file():
+            raise ConfigError(f"--replay {args.replay}: no such file")
+        return ReplayDriver.from_file(args.replay, speed=args.speed, paused=args.paused)
+    from worminator.loop import ClosedLoop, LoopConfig
+
+    cfg = {"n_robots": 1 if args.robots is None else args.robots, "source": args.source,
+           "seed": 0 if args.seed is None else args.seed}
+    if args.model is not None:
+        cfg["model"] = args.model
+    if args.arena is not None:
+        cfg["arena"] = args.arena
+    if cfg["n_robots"] < 1:
+        raise ConfigError(f"--robots must be >= 1, got {cfg['n_robots']}")
+    return LiveDriver(ClosedLoop(LoopConfig(**cfg)), speed=args.speed, paused=args.paused)
+
+
+def run(args) -> int:
+    import asyncio
+    import importlib.util
+
+    from worminator.viz.protocol import SPEED_RANGE
+    from worminator.viz.server import VizError, VizServer
+
+    if importlib.util.find_spec("websockets") is None:
+        raise VizError("the live view needs the websockets package: pip install 'worminator[viz]'")
+    if not SPEED_RANGE[0] <= args.speed <= SPEED_RANGE[1]:
+        raise ConfigError(f"--speed must be in [{SPEED_RANGE[0]:g}, {SPEED_RANGE[1]:g}], got {args.speed:g}")
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port must be in 0..65535, got {args.port}")
+    driver = _driver(args)
+    hello = driver.hello()
+    if args.layout not in hello["layouts"]:
+        raise ConfigError(f"--layout {args.layout}: no cell of this connectome has a body position; "
+                          f"use {' or '.join(sorted(hello['layouts']))}")
+    server = VizServer(driver, args.host, args.port, fps=args.fps, layout=args.layout)
+
+    def ready(srv) -> None:
+        what = (f"replay of {args.replay} ({hello['n_robots']} robot(s), {hello['replay']['n_ticks']} ticks)"
+                if args.replay is not None else
+                f"{hello['source']} ({len(hello['cells'])} cells, {hello['model']}), {hello['n_robots']} robot(s)")
+        print(f"worminator viz: {what}")
+        for w in getattr(driver, "warnings", ()):
+            print(f"worminator viz: note: {w}", file=sys.stderr)
+        if args.host not in ("127.0.0.1", "localhost", "::1"):
+            print(f"worminator viz: warning: listening on {args.host}: anyone who can reach this port can "
+                  "watch and control the run (no authentication)", file=sys.stderr)
+        print(f"worminator viz: open {srv.url}  (Ctrl-C to stop)", flush=True)
+        if args.open:
+            import webbrowser
+
+            webbrowser.open(srv.url)
+
+    try:
+        asyncio.run(server.serve_forever(ready))
+    except KeyboardInterrupt:
+        print("worminator viz: stopped", file=sys.stderr)
+    return 0
