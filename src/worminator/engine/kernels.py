@@ -6,16 +6,16 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True, parallel=True, boundscheck=False)
-def deliver(fired, stim_fire, indptr, post, weight, syn_total, syn_after, stim):
+@nb.njit(cache=True, boundscheck=False)
+def _deliver_range(lo, hi, fired, stim_fire, indptr, post, weight, syn_total, syn_after, stim):
     """Deliver weights of fired and electrode-fired cells, event-driven.
 
     fired, stim_fire: (B, N) bool. Outputs (B, N) float64, overwritten:
     syn_total[b, i] = sum of w_ji over fired j; syn_after[b, i] = same over fired j > i;
     stim[b, i] = sum of w_si over electrode-fired s.
     """
-    n_inst, n_cells = fired.shape
-    for b in nb.prange(n_inst):
+    n_cells = fired.shape[1]
+    for b in range(lo, hi):
         for i in range(n_cells):
             syn_total[b, i] = 0.0
             syn_after[b, i] = 0.0
@@ -30,6 +30,21 @@ def deliver(fired, stim_fire, indptr, post, weight, syn_total, syn_after, stim):
             if stim_fire[b, j]:
                 for e in range(indptr[j], indptr[j + 1]):
                     stim[b, post[e]] += weight[e]
+
+
+@nb.njit(cache=True, parallel=True)
+def deliver(fired, stim_fire, indptr, post, weight, syn_total, syn_after, stim):
+    """:func:`_deliver_range` over all instances, split over threads."""
+    n = fired.shape[0]
+    n_chunks = min(n, nb.get_num_threads())
+    for k in nb.prange(n_chunks):
+        _deliver_range(k * n // n_chunks, (k + 1) * n // n_chunks, fired, stim_fire, indptr, post, weight,
+                       syn_total, syn_after, stim)
+
+
+@nb.njit(cache=True)
+def deliver_serial(fired, stim_fire, indptr, post, weight, syn_total, syn_after, stim):
+    _deliver_range(0, fired.shape[0], fired, stim_fire, indptr, post, weight, syn_total, syn_after, stim)
 
 
 def empty3(dtype) -> np.ndarray:

@@ -14,15 +14,25 @@ from dataclasses import dataclass
 import numpy as np
 
 from worminator.engine.electrodes import Record, Schedule, Stimulus, fire_csr
-from worminator.engine.kernels import deliver, empty3
+from worminator.engine.kernels import deliver, deliver_serial, empty3
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
-from worminator.models.busbice import BusbiceModel, run_busbice, run_busbice_lanes
+from worminator.models.busbice import (
+    LANE_BLOCK,
+    BusbiceModel,
+    run_busbice,
+    run_busbice_lanes,
+    run_busbice_lanes_serial,
+    run_busbice_serial,
+)
 from worminator.models.lif import LIFModel, run_lif
 
 #: batches at least this wide use the lane-parallel (SIMD across instances) busbice kernel.
 LANE_KERNEL_MIN_BATCH = 16
+#: below this many instances x ticks of work, kernels run on the calling thread: starting
+#: threads costs more than it saves (and much more on a loaded machine).
+PARALLEL_MIN_WORK = 4096
 
 
 @dataclass
@@ -168,11 +178,16 @@ class Simulation:
         return np.unique(np.concatenate([r.cells for r in self.records]))
 
     # -- stepping -------------------------------------------------------------------------
-    def step(self, fire: np.ndarray | None = None, active: np.ndarray | None = None) -> TickResult:
+    def step(self, fire: np.ndarray | None = None, active: np.ndarray | None = None, *,
+             fire_sets: tuple[np.ndarray, np.ndarray] | None = None, fire_choice: np.ndarray | None = None,
+             want_fired: bool = True) -> TickResult:
         """Advance one tick.
 
         fire: (B, N) bool, cells fired by electrode this tick in each instance (added to the
-        declared electrodes). active: (B,) bool, instances that tick (others keep state).
+        declared electrodes). Or, cheaper for a closed loop, ``fire_sets`` = (ptr (K+1,),
+        cells) K electrode sets in CSR form and ``fire_choice`` (B,) int: the set each
+        instance fires this tick (-1: none). active: (B,) bool, instances that tick (others
+        keep their state). want_fired: return the fired mask (costs a (B, N) array).
         """
         B, N = self.n_instances, self.network.n_cells
         events = []
@@ -182,9 +197,19 @@ class Simulation:
                 raise ConfigError(f"fire mask must have shape {(B, N)}, got {fire.shape}")
             b, c = np.nonzero(fire)
             events.append((np.zeros(b.size, np.int64), c.astype(np.int64), b.astype(np.int64)))
+        if fire_sets is not None and fire_choice is not None:
+            events.append(_chosen_sets(fire_sets, np.asarray(fire_choice, np.int64), B))
         res = self._advance(1, events, None if active is None else np.asarray(active, bool).reshape(1, B),
-                            record_cells=None, want_fired=True)
-        return TickResult(res["fired"][0], res["motor"][0, :, 0], res["motor"][0, :, 1])
+                            record_cells=None, want_fired=want_fired)
+        fired = res["fired"][0] if res["fired"] is not None else None
+        return TickResult(fired, res["motor"][0, :, 0], res["motor"][0, :, 1])
+
+    def activity(self) -> np.ndarray:
+        """(B, N) float32 in [0, 1]: each cell's depolarisation for display (model-defined)."""
+        out = np.zeros((self.n_instances, self.network.n_cells), np.float32)
+        for p, st in zip(self.network.populations, self._state, strict=True):
+            out[:, p.cells] = p.model.activity(p.params, st)
+        return out
 
     def run(self, n_ticks: int, schedule: Schedule | None = None, *, record: bool = True) -> Recording:
         """Advance ``n_ticks`` ticks; ``schedule`` ticks are absolute (from tick 0).
@@ -300,12 +325,14 @@ class Simulation:
         synchronous = model.order == "synchronous"
         if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel:
             in_ptr, in_pre, in_w, in_split, out_w = self._csc
-            overflow = np.zeros(((B + 63) // 64, 3), np.int64)
-            run_busbice_lanes(acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w, in_split,
+            overflow = np.zeros(((B + LANE_BLOCK - 1) // LANE_BLOCK, 3), np.int64)
+            kernel = run_busbice_lanes if B > LANE_BLOCK and B * n_ticks >= PARALLEL_MIN_WORK else run_busbice_lanes_serial
+            kernel(acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w, in_split,
                               self.network.indptr, self.network.post, out_w, synchronous, *common, overflow)
         else:
             overflow = np.zeros((B, 3), np.int64)
-            run_busbice(acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr,
+            kernel = run_busbice if B > 1 and B * n_ticks >= PARALLEL_MIN_WORK else run_busbice_serial
+            kernel(acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr,
                         self.network.post, self._w_int, synchronous, *common, overflow)
             overflow[:, 2] = np.arange(B)
         bad = np.flatnonzero(overflow[:, 0] >= 0)
@@ -360,7 +387,7 @@ class Simulation:
                 for b in range(B):
                     q = t * B + b
                     stim_fire[b, inst_cell[inst_ptr[q]:inst_ptr[q + 1]]] = True
-            deliver(fired, stim_fire, net.indptr, net.post, net.weight, syn_total, syn_after, stim)
+            (deliver if B * N >= 64 * PARALLEL_MIN_WORK else deliver_serial)(fired, stim_fire, net.indptr, net.post, net.weight, syn_total, syn_after, stim)
             for p, st in zip(net.populations, self._state, strict=True):
                 c = p.cells
                 p.model.update(p.params, st, fired[:, c], syn_total[:, c], syn_after[:, c], stim[:, c])
@@ -404,3 +431,21 @@ def _csc_arrays(network: Network, dtype):
     not_after = in_pre <= post_sorted
     split = in_ptr[:-1] + np.bincount(post_sorted[not_after], minlength=n)
     return in_ptr, in_pre, w[order], split.astype(np.int64), w
+
+
+def _chosen_sets(fire_sets, choice: np.ndarray, n_instances: int):
+    """Fire events (tick 0, cell, instance) for instance b firing set ``choice[b]``."""
+    ptr, cells = fire_sets
+    ptr = np.asarray(ptr, np.int64)
+    if choice.shape != (n_instances,):
+        raise ConfigError(f"fire_choice must have shape ({n_instances},), got {choice.shape}")
+    if choice.size and choice.max() >= ptr.size - 1:
+        raise ConfigError(f"fire_choice names set {int(choice.max())}; only {ptr.size - 1} sets given")
+    chosen = choice >= 0
+    c = np.where(chosen, choice, 0)
+    counts = np.where(chosen, ptr[c + 1] - ptr[c], 0)
+    total = int(counts.sum())
+    starts = np.repeat(ptr[c], counts)
+    offsets = np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+    inst = np.repeat(np.arange(n_instances, dtype=np.int64), counts)
+    return np.zeros(total, np.int64), np.asarray(cells, np.int64)[starts + offsets], inst

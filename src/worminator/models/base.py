@@ -87,6 +87,10 @@ class NeuronModel(ABC):
         """
         return None
 
+    def activity(self, params: dict, state: dict) -> np.ndarray:
+        """(n_instances, n_pop) float32 in [0, 1] for display: how depolarised each cell is."""
+        return np.zeros(state[self.primary].shape, np.float32)
+
     def describe(self) -> str:
         return (self.__doc__ or self.name).strip().splitlines()[0]
 

@@ -95,6 +95,10 @@ class BusbiceModel(NeuronModel):
         draw = rng.integers(-thr, thr + 1, size=acc.shape)
         acc[...] = np.where(params["can_fire"], draw, 0)
 
+    def activity(self, params, state):
+        """|acc| / threshold, clipped to [0, 1] (1: at or past the firing threshold)."""
+        return np.minimum(np.abs(state["acc"]) / params["threshold"], 1.0).astype(np.float32)
+
     def fired(self, params, state):
         acc = state["acc"]
         return params["can_fire"] & (np.abs(acc) > params["threshold"])
@@ -134,8 +138,11 @@ def check_headroom(values: np.ndarray, dtype) -> None:
 # ----------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, parallel=True, fastmath=False, boundscheck=False)
-def run_busbice(
+@nb.njit(cache=True, boundscheck=False)
+def _run_busbice_range(
+    b_lo,
+    b_hi,
+
     acc,  # (B, N) int32/int64, updated in place
     threshold,  # (N,) int64
     can_fire,  # (N,) bool
@@ -166,7 +173,7 @@ def run_busbice(
     n_ticks = active.shape[0]
     n_inst, n_cells = acc.shape
     use_inst = inst_ptr.shape[0] > 1
-    for b in nb.prange(n_inst):
+    for b in range(b_lo, b_hi):
         a = acc[b]
         fired = np.zeros(n_cells, dtype=np.bool_)
         fired_list = np.empty(n_cells, dtype=np.int64)
@@ -275,8 +282,11 @@ register_model(BusbiceModel())
 LANE_BLOCK = 64
 
 
-@nb.njit(cache=True, parallel=True, boundscheck=False)
-def run_busbice_lanes(
+@nb.njit(cache=True, boundscheck=False)
+def _run_busbice_lanes_range(
+    blk_lo,
+    blk_hi,
+
     accT,  # (N, B) int32/int64, updated in place
     threshold,  # (N,) int64
     can_fire,  # (N,) bool
@@ -313,7 +323,7 @@ def run_busbice_lanes(
     n_blocks = (n_inst + LANE_BLOCK - 1) // LANE_BLOCK
     use_inst = inst_ptr.shape[0] > 1
     zero = accT.dtype.type(0)
-    for blk in nb.prange(n_blocks):
+    for blk in range(blk_lo, blk_hi):
         b0 = blk * LANE_BLOCK
         b1 = min(n_inst, b0 + LANE_BLOCK)
         L = b1 - b0
@@ -446,3 +456,33 @@ def run_busbice_lanes(
                     for i in range(n_cells):
                         rec_fired[t, b0 + l, i] = f[i, l] != 0 and act[l] != 0
         accT[:, b0:b1] = a
+
+
+@nb.njit(cache=True, parallel=True)
+def run_busbice(acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+    """Event-driven busbice over instance rows. Work is split over threads; see ``_run_busbice_range``."""
+    n = acc.shape[0]
+    n_chunks = min(n, nb.get_num_threads())
+    for k in nb.prange(n_chunks):
+        _run_busbice_range(k * n // n_chunks, (k + 1) * n // n_chunks, acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+
+
+@nb.njit(cache=True)
+def run_busbice_serial(acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+    """Event-driven busbice over instance rows. On the calling thread (no thread start-up cost: small batches, one tick)."""
+    _run_busbice_range(0, acc.shape[0], acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+
+
+@nb.njit(cache=True, parallel=True)
+def run_busbice_lanes(accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+    """Lane-parallel busbice over blocks of LANE_BLOCK instances. Work is split over threads; see ``_run_busbice_lanes_range``."""
+    n = (accT.shape[1] + LANE_BLOCK - 1) // LANE_BLOCK
+    n_chunks = min(n, nb.get_num_threads())
+    for k in nb.prange(n_chunks):
+        _run_busbice_lanes_range(k * n // n_chunks, (k + 1) * n // n_chunks, accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+
+
+@nb.njit(cache=True)
+def run_busbice_lanes_serial(accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+    """Lane-parallel busbice over blocks of LANE_BLOCK instances. On the calling thread (no thread start-up cost: small batches, one tick)."""
+    _run_busbice_lanes_range(0, (accT.shape[1] + LANE_BLOCK - 1) // LANE_BLOCK, accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)

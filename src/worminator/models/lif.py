@@ -83,6 +83,11 @@ class LIFModel(NeuronModel):
         lo, hi = params["v_reset_mv"], params["v_threshold_mv"]
         state["v"][...] = lo + (hi - lo) * rng.random(state["v"].shape)
 
+    def activity(self, params, state):
+        """(v - v_rest) / (v_threshold - v_rest), clipped to [0, 1]."""
+        span = params["v_threshold_mv"] - params["v_rest_mv"]
+        return np.clip((state["v"] - params["v_rest_mv"]) / span, 0.0, 1.0).astype(np.float32)
+
     def fired(self, params, state):
         active = state["refractory_left"] <= 0
         v_inf = params["v_rest_mv"] + params["r_m_mohm"] * state["i_ext"]

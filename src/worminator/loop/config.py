@@ -1,0 +1,71 @@
+"""The closed loop's configuration: plain data, serialisable, the run's full record."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any
+
+from worminator.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class LoopConfig:
+    """Everything that determines a closed-loop run (with the network's perturbations).
+
+    source: connectome dataset name or file (None: the bundled ``celegans``).
+    model: neuron model of every cell; model_params: overrides per model name.
+    order / readout: busbice update order and motor readout (see ``compile_network``).
+    arena, robot, scanner, sensor_map, motor_map: names of bundled TOML data or paths.
+    brain_dt_s: the brain's tick (None: the scanner period, 0.2 s for the LDS-01: a robot
+        brain ticks when a fresh scan arrives and its motor program is done).
+    physics_dt_s: physics step (None: = brain_dt_s; motion is integrated exactly along
+        each constant-command piece, so a smaller step only changes when contacts and
+        commands are sampled, never the accuracy of the arcs).
+    duration_s: simulated seconds. seed: one integer seeds everything (brains, sensor and
+        actuation noise). random_initial_state: start each brain from a random
+        sub-threshold state (a source of variation between robots).
+    record_cells: cells whose state is recorded every tick (names, globs, groups; None: none).
+    """
+
+    n_robots: int = 10
+    duration_s: float = 600.0
+    seed: int = 0
+    source: str | None = None
+    model: str = "busbice"
+    model_params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    order: str = "file"
+    readout: str = "published"
+    arena: str = "paper"
+    robot: str = "turtlebot3_burger"
+    scanner: str = "lds01"
+    sensor_map: str = "paper"
+    motor_map: str = "busbice"
+    brain_dt_s: float | None = None
+    physics_dt_s: float | None = None
+    random_initial_state: bool = False
+    record_cells: str | None = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_robots, bool) or not isinstance(self.n_robots, int) or self.n_robots < 1:
+            raise ConfigError(f"n_robots must be a positive integer, got {self.n_robots!r}")
+        if not (self.duration_s >= 0):
+            raise ConfigError(f"duration_s must be >= 0, got {self.duration_s!r}")
+        for name in ("brain_dt_s", "physics_dt_s"):
+            v = getattr(self, name)
+            if v is not None and not (v > 0):
+                raise ConfigError(f"{name} must be positive, got {v!r}")
+
+    def replace(self, **changes) -> LoopConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str = "loop config") -> LoopConfig:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ConfigError(f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+        return cls(**data)

@@ -1,0 +1,301 @@
+"""The closed loop: a batch of robots, each driven by its own copy of the connectome.
+
+Per brain tick (``brain_dt_s``, the scanner period by default), for the whole batch at once:
+
+1. robots whose motor program is done sense: the scanner's frontal beams against the
+   arena, then the sensor map (touch, else food) -> which electrode set fires;
+2. their brains tick (Simulation.step with per-robot electrode sets; busy robots' brains
+   hold their state, as in Busbice's program, which does not tick while it moves);
+3. the motor map turns each ticked brain's left/right muscle sums into a motor program;
+4. physics drives every robot through its program exactly (arcs, ramps, wall contact).
+
+The engine and the body never see each other: this module couples them through the sensor
+map's neuron names (resolved once to index sets) and the motor readout.
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import metadata
+
+import numpy as np
+
+from worminator.body.motor_map import BACKWARD, FORWARD, KIND_BUSBICE, ROTATE_LEFT, ROTATE_RIGHT
+from worminator.body.world import World
+from worminator.connectome.types import Connectome
+from worminator.engine import Network, Simulation, compile_network
+from worminator.errors import ConfigError
+from worminator.loop.config import LoopConfig
+from worminator.loop.trajectory import ACTION_CODE, Trajectories
+from worminator.models.busbice import BusbiceModel
+
+
+class ClosedLoop:
+    """n_robots robots in one arena, each with its own brain state and random streams.
+
+    Args:
+        config: a LoopConfig.
+        connectome: use this Connectome instead of loading ``config.source``.
+        network: use this compiled (e.g. perturbed) Network; it must be compiled from the
+            same connectome.
+    """
+
+    def __init__(self, config: LoopConfig | None = None, *, connectome: Connectome | None = None,
+                 network: Network | None = None) -> None:
+        self.config = config = config or LoopConfig()
+        if connectome is None:
+            if network is not None:
+                connectome = network.connectome
+            else:
+                from worminator.connectome import load
+
+                connectome = load(config.source)
+        self.connectome = connectome
+        if network is None:
+            model = BusbiceModel(order=config.order) if config.model == "busbice" else config.model
+            network = compile_network(connectome, model, params=config.model_params, order=config.order,
+                                      readout=config.readout)
+        if network.readout is None:
+            raise ConfigError("the network has no motor readout: the closed loop needs left/right motor cells")
+        self.base_network = network
+        self.world = World(config.n_robots, arena=config.arena, robot=config.robot, scanner=config.scanner,
+                           sensor_map=config.sensor_map, motor_map=config.motor_map, seed=config.seed)
+        self.brain_dt_s = float(config.brain_dt_s or self.world.scanner.period_s)
+        self.physics_dt_s = float(config.physics_dt_s or self.brain_dt_s)
+        n_sub = self.brain_dt_s / self.physics_dt_s
+        if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
+            raise ConfigError(f"brain_dt_s ({self.brain_dt_s}) must be a whole multiple of physics_dt_s ({self.physics_dt_s})")
+        self._substeps = int(round(n_sub))
+        self._fire_sets = self._resolve_outcomes(network)
+        # The brain's own seed is derived from the config seed so that brains and bodies
+        # draw from independent streams.
+        self._brain_seed = np.random.SeedSequence([int(config.seed), 1])
+        self.sim = Simulation(network, config.n_robots, seed=self._brain_seed,
+                              random_initial_state=config.random_initial_state)
+        self._ablations: dict[str, np.ndarray] = {}
+        self._pending: list[np.ndarray] = []
+        self._record = self.sim.network.select(config.record_cells) if config.record_cells else None
+        self.want_fired = False
+        self.reset()
+
+    # -- wiring ---------------------------------------------------------------------------
+    def _resolve_outcomes(self, network: Network) -> tuple[np.ndarray, np.ndarray]:
+        """Each sensor-map outcome's neuron names -> cell indices (CSR over outcomes)."""
+        sets = []
+        for outcome, names in zip(self.world.outcome_names, self.world.sensor_map.outcome_neurons, strict=True):
+            present = [n for n in names if n in network.index]
+            if names and not present:
+                raise ConfigError(
+                    f"sensor map {self.world.sensor_map.name!r}: none of the {outcome!r} neurons "
+                    f"({', '.join(names)}) is in the connectome {self.connectome.name or self.connectome.source!r}")
+            sets.append(np.array([network.index[n] for n in present], np.int64))
+        ptr = np.zeros(len(sets) + 1, np.int64)
+        np.cumsum([s.size for s in sets], out=ptr[1:])
+        return ptr, np.concatenate(sets) if sets else np.zeros(0, np.int64)
+
+    @property
+    def network(self) -> Network:
+        return self.sim.network
+
+    @property
+    def arena(self):
+        return self.world.arena
+
+    @property
+    def n_robots(self) -> int:
+        return self.config.n_robots
+
+    # -- state for front ends ------------------------------------------------------------
+    @property
+    def t_s(self) -> float:
+        return self.world.time_s
+
+    @property
+    def pose(self) -> np.ndarray:
+        """(B, 3) [x_m, y_m, heading_rad]."""
+        w = self.world
+        return np.stack([w.x_m, w.y_m, w.heading_rad], axis=1)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(B, 2) [v_mps, omega_radps]."""
+        return np.stack([self.world.v_mps, self.world.omega_radps], axis=1)
+
+    @property
+    def touch(self) -> np.ndarray:
+        """(B,) bool: the last sensed outcome was the first rule's (touch) outcome."""
+        return self._touch.copy()
+
+    @property
+    def activity(self) -> np.ndarray:
+        """(B, N) float32 in [0, 1]: depolarisation of every cell, for display."""
+        return self.sim.activity()
+
+    @property
+    def sensor_sector_rad(self) -> tuple[float, float]:
+        """(lo, hi) angles, robot frame, of the first sensor rule (the frontal touch sector)."""
+        lo, hi = self.world.sensor_map.rules[0].sector_deg
+        return math.radians(lo), math.radians(hi)
+
+    # -- control --------------------------------------------------------------------------
+    def reset(self, seed: int | None = None) -> None:
+        """Every robot back at the start pose with a fresh brain; same seed, same rollout."""
+        if seed is not None:
+            self.config = self.config.replace(seed=int(seed))
+            self._brain_seed = np.random.SeedSequence([int(seed), 1])
+        self.world.reset(seed=self.config.seed)
+        self.sim.rng = np.random.default_rng(self._brain_seed)
+        self.sim.reset()
+        B = self.config.n_robots
+        self._touch = np.zeros(B, bool)
+        self.action = np.zeros(B, np.int8)
+        self.ticked = np.zeros(B, bool)
+        self.motor_left = np.zeros(B, np.int64)
+        self.motor_right = np.zeros(B, np.int64)
+        self.fired = np.zeros((B, self.network.n_cells), bool)
+        self.n_ticks = 0
+
+    def stimulate(self, cells, instances=None) -> None:
+        """Fire ``cells`` by electrode at the next tick (one-shot), in ``instances`` (None: all)."""
+        idx = self.network.select(cells)
+        mask = np.zeros((self.n_robots, self.network.n_cells), bool)
+        rows = slice(None) if instances is None else np.atleast_1d(instances)
+        mask[rows, idx] = True
+        self._pending.append(mask)
+
+    def set_network(self, network: Network) -> None:
+        """Swap in a perturbed network (same cells) live; brain states are kept."""
+        self.sim.set_network(network)
+
+    def set_ablation(self, cells, on: bool) -> None:
+        """Toggle the ablation of a group/selection live (composes with other toggles)."""
+        key = cells if isinstance(cells, str) else ",".join(map(str, cells))
+        if on:
+            self._ablations[key] = self.base_network.select(cells)
+        else:
+            self._ablations.pop(key, None)
+        net = self.base_network
+        if self._ablations:
+            net = net.remove_cells(np.unique(np.concatenate(list(self._ablations.values()))))
+        self.sim.set_network(net)
+
+    @property
+    def ablations(self) -> tuple[str, ...]:
+        return tuple(self._ablations)
+
+    # -- stepping -------------------------------------------------------------------------
+    def step(self) -> None:
+        """One brain period for every robot (sense, tick, motor program, physics)."""
+        w = self.world
+        ticked = ~w.busy
+        outcome = w.sense(mask=ticked)
+        fire = None
+        if self._pending:
+            fire = np.logical_or.reduce(self._pending)
+            self._pending.clear()
+        res = self.sim.step(fire, active=ticked, fire_sets=self._fire_sets, fire_choice=outcome,
+                            want_fired=self.want_fired)
+        left, right = res.motor_left, res.motor_right
+        w.act(left, right, ticked, dt_s=self.physics_dt_s)
+        for _ in range(self._substeps - 1):
+            w.act(dt_s=self.physics_dt_s)
+        self.ticked = ticked
+        self._touch = np.where(ticked, outcome == 0, self._touch)
+        self.action = np.where(ticked, self._actions(), ACTION_CODE["none"]).astype(np.int8)
+        self.motor_left = np.where(ticked, left, 0).astype(np.int64)
+        self.motor_right = np.where(ticked, right, 0).astype(np.int64)
+        if res.fired is not None:
+            self.fired = res.fired
+        self.n_ticks += 1
+
+    def _actions(self) -> np.ndarray:
+        """(B,) action code of the program each robot started (valid where it ticked)."""
+        e = self.world.motor
+        if e.kind != KIND_BUSBICE:
+            return np.full(self.n_robots, ACTION_CODE["drive"], np.int8)
+        kinds = e.seg_kind
+        has = lambda k: np.any(kinds[:, : 2] == k, axis=1) & (e.n_seg > 0)  # noqa: E731
+        out = np.full(self.n_robots, ACTION_CODE["stop"], np.int8)
+        out[has(ROTATE_RIGHT)] = ACTION_CODE["rotate_right"]
+        out[has(ROTATE_LEFT)] = ACTION_CODE["rotate_left"]
+        out[has(FORWARD)] = ACTION_CODE["forward"]
+        out[has(BACKWARD)] = ACTION_CODE["backward"]
+        return out
+
+    def run(self, duration_s: float | None = None, progress: bool = False) -> Trajectories:
+        """Step for ``duration_s`` (default: the config's) and return the trajectories."""
+        duration = self.config.duration_s if duration_s is None else float(duration_s)
+        n_ticks = int(math.floor(duration / self.brain_dt_s + 1e-9))
+        traj = Trajectories.allocate(n_ticks, self.n_robots, config=self.describe(), versions=versions())
+        states = None
+        if self._record is not None:
+            states = np.zeros((n_ticks, self.n_robots, self._record.size), self.sim.state.dtype)
+        bar = None
+        if progress and n_ticks:
+            from tqdm import tqdm
+
+            bar = tqdm(total=n_ticks, unit="tick", desc=f"{self.n_robots} robot(s)", leave=False)
+        w = self.world
+        for t in range(n_ticks):
+            self.step()
+            traj.t_s[t] = w.time_s
+            traj.x_m[t] = w.x_m
+            traj.y_m[t] = w.y_m
+            traj.heading_rad[t] = w.heading_rad
+            traj.v_mps[t] = w.v_mps
+            traj.omega_radps[t] = w.omega_radps
+            traj.touch[t] = self.ticked & self._touch
+            traj.ticked[t] = self.ticked
+            traj.action[t] = self.action
+            traj.motor_left[t] = self.motor_left
+            traj.motor_right[t] = self.motor_right
+            if states is not None:
+                states[t] = self.sim.state[:, self._record]
+            if bar is not None and (t % 50 == 49 or t == n_ticks - 1):
+                bar.update(t + 1 - bar.n)
+        if bar is not None:
+            bar.close()
+        if states is not None:
+            traj.neural_state = states
+            traj.neural_cells = tuple(self.network.cells[i] for i in self._record)
+        return traj
+
+    def describe(self) -> dict:
+        """The run's full configuration: the LoopConfig plus the network's perturbations."""
+        d = self.config.to_dict()
+        d["perturbations"] = list(self.network.perturbations)
+        d["connectome"] = {"name": self.connectome.name, "source": str(self.connectome.source),
+                           "cells": self.connectome.n_cells, "edges": self.connectome.n_edges}
+        d["brain_dt_s"] = self.brain_dt_s
+        d["physics_dt_s"] = self.physics_dt_s
+        return d
+
+
+def versions() -> dict[str, str]:
+    """Versions of worminator and the libraries a result depends on."""
+    out = {}
+    for pkg in ("worminator", "numpy", "numba", "networkx", "pyarrow"):
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = "unknown"
+    return out
+
+
+def replay(path) -> tuple[Trajectories, Trajectories]:
+    """Re-run a saved run from the configuration in its file: (saved, re-run).
+
+    Runs with perturbations beyond the LoopConfig (experiments) are replayed by the
+    experiment layer, which knows how to rebuild them.
+    """
+    saved = Trajectories.load(path)
+    cfg = dict(saved.config)
+    perturbations = cfg.pop("perturbations", [])
+    for k in ("connectome", "brain_dt_s", "physics_dt_s_effective"):
+        cfg.pop(k, None)
+    cfg["brain_dt_s"] = saved.config.get("brain_dt_s")
+    cfg["physics_dt_s"] = saved.config.get("physics_dt_s")
+    if perturbations:
+        raise ConfigError(f"{path}: this run has perturbations ({perturbations[0]}, ...); replay it with `worminator experiment`")
+    loop = ClosedLoop(LoopConfig.from_dict(cfg, where=str(path)))
+    return saved, loop.run(saved.t_s[-1] if saved.n_ticks else 0.0)

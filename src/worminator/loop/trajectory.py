@@ -1,0 +1,130 @@
+"""Trajectories of a batch of robots: arrays in memory, Parquet on disk with the full config.
+
+On disk one row per (tick, robot), columns ``tick, t_s, robot, x_m, y_m, heading_rad,
+v_mps, omega_radps, touch, action, motor_left, motor_right, ticked``; the schema metadata
+holds ``worminator.config`` (the run's full configuration, JSON) and
+``worminator.versions`` (package versions), so a run can be replayed from its file.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from worminator.errors import ConfigError
+
+#: motor actions recorded per tick (index = code in the ``action`` column).
+ACTIONS = ("none", "stop", "forward", "backward", "rotate_left", "rotate_right", "drive")
+ACTION_CODE = {name: k for k, name in enumerate(ACTIONS)}
+
+_FLOAT_COLUMNS = ("x_m", "y_m", "heading_rad", "v_mps", "omega_radps")
+_INT_COLUMNS = ("motor_left", "motor_right")
+_BOOL_COLUMNS = ("touch", "ticked")
+
+
+@dataclass
+class Trajectories:
+    """Per-tick records of n_robots robots; every array is (n_ticks, n_robots) but ``t_s``.
+
+    t_s: (n_ticks,) time at the end of each brain period. touch: the sensor map's touch
+    outcome; ticked: whether the robot's brain ticked (busbice robots skip ticks while a
+    motor program runs); action: ACTIONS code of the motor program started (``none`` when
+    the brain did not tick).
+    """
+
+    t_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    heading_rad: np.ndarray
+    v_mps: np.ndarray
+    omega_radps: np.ndarray
+    touch: np.ndarray
+    ticked: np.ndarray
+    action: np.ndarray
+    motor_left: np.ndarray
+    motor_right: np.ndarray
+    config: dict = field(default_factory=dict)
+    versions: dict = field(default_factory=dict)
+
+    @classmethod
+    def allocate(cls, n_ticks: int, n_robots: int, **meta) -> Trajectories:
+        f = lambda dt: np.zeros((n_ticks, n_robots), dt)  # noqa: E731
+        return cls(np.zeros(n_ticks), f(np.float64), f(np.float64), f(np.float64), f(np.float64), f(np.float64),
+                   f(bool), f(bool), f(np.int8), f(np.int64), f(np.int64), **meta)
+
+    @property
+    def n_ticks(self) -> int:
+        return int(self.t_s.size)
+
+    @property
+    def n_robots(self) -> int:
+        return int(self.x_m.shape[1])
+
+    def truncated(self, n_ticks: int) -> Trajectories:
+        kw = {k: getattr(self, k)[:n_ticks] for k in ("t_s", *_FLOAT_COLUMNS, *_BOOL_COLUMNS, "action", *_INT_COLUMNS)}
+        return Trajectories(**kw, config=self.config, versions=self.versions)
+
+    def robots(self, idx) -> Trajectories:
+        idx = np.atleast_1d(idx)
+        kw = {k: getattr(self, k)[:, idx] for k in (*_FLOAT_COLUMNS, *_BOOL_COLUMNS, "action", *_INT_COLUMNS)}
+        return Trajectories(self.t_s, **kw, config=self.config, versions=self.versions)
+
+    def equals(self, other: Trajectories) -> bool:
+        names = ("t_s", *_FLOAT_COLUMNS, *_BOOL_COLUMNS, "action", *_INT_COLUMNS)
+        return all(np.array_equal(getattr(self, k), getattr(other, k)) for k in names)
+
+    # -- disk -----------------------------------------------------------------------------
+    def save(self, path: str | Path) -> Path:
+        """Write Parquet atomically (a crash never leaves a half-written file)."""
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        T, B = self.x_m.shape
+        cols = {
+            "tick": pa.array(np.repeat(np.arange(T, dtype=np.int64), B)),
+            "t_s": pa.array(np.repeat(self.t_s, B)),
+            "robot": pa.array(np.tile(np.arange(B, dtype=np.int32), T)),
+        }
+        for k in (*_FLOAT_COLUMNS, *_BOOL_COLUMNS, *_INT_COLUMNS):
+            cols[k] = pa.array(getattr(self, k).reshape(-1))
+        cols["action"] = pa.DictionaryArray.from_arrays(
+            pa.array(self.action.reshape(-1).astype(np.int8)), pa.array(list(ACTIONS)))
+        meta = {
+            b"worminator.config": json.dumps(self.config, sort_keys=True, default=str).encode(),
+            b"worminator.versions": json.dumps(self.versions, sort_keys=True).encode(),
+            b"worminator.shape": json.dumps([T, B]).encode(),
+        }
+        table = pa.table(cols).replace_schema_metadata(meta)
+        tmp = path.with_name(path.name + ".tmp")
+        pq.write_table(table, tmp, compression="zstd")
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Trajectories:
+        import pyarrow.parquet as pq
+
+        path = Path(path)
+        try:
+            table = pq.read_table(path)
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path}: not a readable trajectory file ({exc})") from None
+        meta = table.schema.metadata or {}
+        if b"worminator.shape" not in meta:
+            raise ConfigError(f"{path}: not a worminator trajectory file (no worminator metadata)")
+        T, B = json.loads(meta[b"worminator.shape"])
+        get = lambda k: table.column(k).to_numpy(zero_copy_only=False).reshape(T, B)  # noqa: E731
+        action_col = table.column("action").combine_chunks()
+        codes = np.asarray(action_col.indices.to_numpy(zero_copy_only=False), np.int8).reshape(T, B)
+        return cls(
+            t_s=table.column("t_s").to_numpy()[::B].copy() if B else np.zeros(T),
+            **{k: get(k).copy() for k in (*_FLOAT_COLUMNS, *_BOOL_COLUMNS, *_INT_COLUMNS)},
+            action=codes,
+            config=json.loads(meta.get(b"worminator.config", b"{}")),
+            versions=json.loads(meta.get(b"worminator.versions", b"{}")),
+        )

@@ -1,0 +1,1 @@
+"""matplotlib figures (imported lazily; the core never imports matplotlib)."""
