@@ -1,0 +1,102 @@
+"""The simulator node's logic without a middleware: an arena and one robot in real time.
+
+The node calls :meth:`SimCore.set_command` for each velocity command it receives,
+:meth:`SimCore.step` from a physics timer, and :meth:`SimCore.scan` from a scan timer;
+:meth:`SimCore.odometry` gives the pose and velocity to publish. Physics is the body
+package's exact unicycle kinematics with the robot's velocity and acceleration limits and
+exact wall contact; scans are the scanner's REP 117 readings from its mount point.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from worminator.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Odometry:
+    """Pose (world frame, REP 103) and body velocity of the robot."""
+
+    x_m: float
+    y_m: float
+    heading_rad: float
+    v_mps: float
+    omega_radps: float
+    contact: bool
+
+
+class SimCore:
+    """One robot in one arena (see module docstring)."""
+
+    def __init__(self, params: dict[str, Any]) -> None:
+        from worminator.body.arena import load_arena
+        from worminator.body.robots import load_robot
+        from worminator.body.scanner import load_scanner
+
+        self.params = params
+        self.arena = load_arena(params["arena"])
+        self.robot = load_robot(params["robot"])
+        self.scanner = load_scanner(params["scanner"])
+        x0, y0 = self.arena.start_m
+        h0 = self.arena.start_heading_rad
+        x = x0 if math.isnan(params["start_x_m"]) else params["start_x_m"]
+        y = y0 if math.isnan(params["start_y_m"]) else params["start_y_m"]
+        h = h0 if math.isnan(params["start_heading_deg"]) else math.radians(params["start_heading_deg"])
+        try:
+            self.arena.check_placement(np.array([x]), np.array([y]), self.robot.radius_m)
+        except ConfigError as exc:
+            raise ConfigError(f"start pose ({x:g}, {y:g}): {exc}") from None
+        self.x = np.array([x], np.float64)
+        self.y = np.array([y], np.float64)
+        self.heading = np.array([h], np.float64)
+        self.v = np.zeros(1)
+        self.w = np.zeros(1)
+        self.contact = False
+        self.v_cmd = 0.0
+        self.w_cmd = 0.0
+        self.last_cmd_t: float | None = None
+        self.commands = 0
+        self.rng = np.random.default_rng(params["seed"]) if params["scan_noise"] else None
+
+    def set_command(self, v_mps: float, omega_radps: float, now_s: float) -> None:
+        """A velocity command (NaN or infinite parts count as 0)."""
+        self.v_cmd = float(v_mps) if math.isfinite(v_mps) else 0.0
+        self.w_cmd = float(omega_radps) if math.isfinite(omega_radps) else 0.0
+        self.last_cmd_t = now_s
+        self.commands += 1
+
+    def step(self, dt_s: float, now_s: float) -> None:
+        """Advance physics by ``dt_s`` toward the current command."""
+        from worminator.body.kinematics import integrate
+
+        if dt_s <= 0:
+            return
+        timeout = self.params["cmd_timeout_s"]
+        if timeout > 0 and self.last_cmd_t is not None and now_s - self.last_cmd_t > timeout:
+            self.v_cmd = self.w_cmd = 0.0
+        x, y, h, v, w, contact = integrate(self.robot, self.x, self.y, self.heading, self.v, self.w,
+                                           self.v_cmd, self.w_cmd, dt_s, self.arena)
+        self.x, self.y, self.heading, self.v, self.w = x, y, h, v, w
+        self.contact = bool(contact[0])
+
+    def scan(self) -> np.ndarray:
+        """(n_beams,) float64 REP 117 ranges from the current pose."""
+        return self.scanner.scan(self.arena, self.x, self.y, self.heading, mount_m=self.robot.scanner_mount_m,
+                                 rng=self.rng)[0]
+
+    def odometry(self) -> Odometry:
+        return Odometry(float(self.x[0]), float(self.y[0]), float(self.heading[0]), float(self.v[0]),
+                        float(self.w[0]), self.contact)
+
+
+def yaw_to_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
+    """(x, y, z, w) of a rotation by ``yaw_rad`` about z."""
+    return 0.0, 0.0, math.sin(0.5 * yaw_rad), math.cos(0.5 * yaw_rad)
+
+
+__all__ = ["Odometry", "SimCore", "yaw_to_quaternion"]
