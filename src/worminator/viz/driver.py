@@ -272,6 +272,8 @@ class LiveDriver(_Base):
         self._read_network()
         self.n_robots = int(np.asarray(loop.pose).shape[0])
         self._fired_acc = np.zeros((self.n_robots, len(self._cells)), bool)
+        #: (B, N) electrode stimulations waiting for each robot's next brain tick
+        self._stim = np.zeros((self.n_robots, len(self._cells)), bool)
         self._publish()
 
     # -- metadata ---------------------------------------------------------------------------
@@ -341,20 +343,37 @@ class LiveDriver(_Base):
 
     # -- the run ------------------------------------------------------------------------------
     def _advance(self) -> None:
-        self.loop.step()
+        loop = self.loop
+        handed = None
+        if self._stim.any():
+            # Hand a stimulation to the loop only for the tick in which that robot's brain
+            # ticks: a busy robot (running a motor program) does not tick, and an electrode
+            # event given for a tick it skips would be lost.
+            busy = np.asarray(getattr(getattr(loop, "world", None), "busy", np.zeros(self.n_robots, bool)), bool)
+            handed = self._stim & ~busy[:, None]
+            for b in np.flatnonzero(handed.any(axis=1)):
+                loop.stimulate([self._cells[i] for i in np.flatnonzero(handed[b])], instances=[int(b)])
+            self._stim &= ~handed
+        loop.step()
         self._tick += 1
-        self._publish()
+        self._publish(handed)
         if self._warming:  # the first tick compiles the kernels (seconds, when not cached)
             self._warming = False
             self._changed()
 
-    def _publish(self) -> None:
+    def _publish(self, stimulated: np.ndarray | None = None) -> None:
+        """Copy the loop's state for snapshots. stimulated: (B, N) cells handed to the loop
+        for this tick: they fired by electrode where the robot's brain ticked (the busbice
+        kernel does not mark electrode-fired cells in ``fired``)."""
         loop = self.loop
         pose = np.asarray(loop.pose, np.float64).copy()
         touch = np.asarray(loop.touch, bool).copy()
         action = np.asarray(loop.action).copy()
         activity = np.asarray(loop.activity, np.float32).copy()
         fired = np.asarray(loop.fired, bool)
+        if stimulated is not None:
+            ticked = np.asarray(getattr(loop, "ticked", np.ones(self.n_robots, bool)), bool)
+            fired = fired | (stimulated & ticked[:, None] & ~self._removed[None, :])
         t_s = float(loop.t_s)
         with self._lock:
             self._pose, self._touch, self._action, self._activity = pose, touch, action, activity
@@ -408,14 +427,17 @@ class LiveDriver(_Base):
             self._error = ""
             with self._lock:
                 self._fired_acc[:] = False
+            self._stim[:] = False
             self._read_network()
             self._publish()
             return {}
         if t == "stimulate":
             cells = self._resolve_cells(msg["cells"])
             instances = self._robot(msg.get("robot"))
-            self.loop.stimulate(cells, instances=instances)
-            return {"cells": cells, "at_tick": self._tick + 1}
+            rows = slice(None) if instances is None else instances
+            self._stim[rows, [self._index[c] for c in cells]] = True
+            return {"cells": cells, "robot": msg.get("robot"),
+                    "applies": "at each robot's next brain tick"}
         if t == "ablate":
             target = msg["target"]
             if target not in self._groups and target not in self._index:

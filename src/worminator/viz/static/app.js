@@ -81,7 +81,7 @@
   }
 
   function onAck(msg) {
-    if (msg.request === "stimulate") note(`electrode: ${msg.cells.slice(0, 6).join(", ")}${msg.cells.length > 6 ? ` (+${msg.cells.length - 6})` : ""} at tick ${msg.at_tick}`);
+    if (msg.request === "stimulate") note(`electrode: ${msg.cells.slice(0, 6).join(", ")}${msg.cells.length > 6 ? ` (+${msg.cells.length - 6})` : ""} at the next brain tick`);
     else if (msg.request === "ablate") note(`${msg.on ? "ablated" : "restored"} ${msg.target}; ${msg.n_removed} cells removed`);
   }
 
