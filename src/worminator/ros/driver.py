@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import time
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -40,20 +41,22 @@ class BrainIO(Protocol):
 class BrainDriver:
     """Scan handling, command timing, watchdog and latency of one brain node."""
 
-    def __init__(self, params: dict[str, Any], io: BrainIO, middleware: str = "ROS 2") -> None:
+    def __init__(self, params: dict[str, Any], io: BrainIO, middleware: str = "ROS 2",
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.params = params
+        self.clock = clock
         self.io = io
         self.middleware = middleware
         self.core = BrainCore(params, log=io.log)
         self.core.warm_up()
         self.latency = LatencyStats()
         self.latency_cpu = LatencyStats()
-        self.watchdog = ScanWatchdog(params["watchdog_timeout_s"], params["watchdog_repeat_s"])
+        self.watchdog = ScanWatchdog(params["watchdog_timeout_s"], params["watchdog_repeat_s"], clock=clock)
         self.publishing = params["publish_activity"] and bool(params["activity_topic"])
         self.status_on = bool(params["status_topic"])
         self._last_cmd: tuple[float, float] | None = None
         self._last_cmd_pub = -math.inf
-        self._last_wait_report = time.monotonic()
+        self._last_wait_report = clock()
         self.odom: dict | None = None
         self.distance_m = 0.0
         self._odom_last_xy: tuple[float, float] | None = None
@@ -64,9 +67,10 @@ class BrainDriver:
                 range_max_m: float, frame_id: str, stamp_s: float, received_ns: int, received_cpu_ns: int) -> None:
         """One LaserScan; ``received_ns`` / ``received_cpu_ns``: ``time.perf_counter_ns()``
         and ``time.thread_time_ns()`` when the callback began (the latency starts there)."""
+        silence_s = self.watchdog.silence_s()
         if self.watchdog.feed() is WatchdogEvent.RECOVERED:
-            self.io.log("info", f"scans are back on {self.params['scan_topic']} after "
-                                f"{time.monotonic() - self.watchdog.tripped_at:.2f} s; the brain drives again")
+            self.io.log("info", f"scans are back on {self.params['scan_topic']} after {silence_s:.2f} s without; "
+                                "the brain drives again")
         expected = self.params["scan_frame"]
         if expected and frame_id != expected and frame_id not in self.frames_warned:
             self.frames_warned.add(frame_id)
@@ -100,7 +104,7 @@ class BrainDriver:
 
     def on_control(self) -> None:
         """Called at CONTROL_RATE_HZ: watchdog, program segments, periodic re-publishing."""
-        now = time.monotonic()
+        now = self.clock()
         topic = self.params["scan_topic"]
         if self.watchdog.check(now) is WatchdogEvent.TRIPPED:
             self.core.halt()
@@ -133,7 +137,7 @@ class BrainDriver:
     def _publish_cmd(self, v: float, w: float) -> None:
         self.io.publish_cmd(v, w)
         self._last_cmd = (v, w)
-        self._last_cmd_pub = time.monotonic()
+        self._last_cmd_pub = self.clock()
 
     # -- reporting ------------------------------------------------------------------------
     def report(self, latency_json: str | None = None) -> str:
