@@ -50,3 +50,22 @@ def deliver_serial(fired, stim_fire, indptr, post, weight, syn_total, syn_after,
 def empty3(dtype) -> np.ndarray:
     """A (0, 0, 0) array: tells a kernel not to record that quantity."""
     return np.zeros((0, 0, 0), dtype=dtype)
+
+
+@nb.njit(cache=True)
+def chosen_sets_csr(ptr, cells, choice, out_ptr, out_cells):
+    """Per-instance electrode CSR for one tick: instance b fires set ``choice[b]`` (-1: none).
+
+    ptr (K+1,), cells: K sets in CSR form; out_ptr (B+1,) and out_cells (>= total) are
+    filled; returns the number of entries written.
+    """
+    n = 0
+    out_ptr[0] = 0
+    for b in range(choice.shape[0]):
+        k = choice[b]
+        if k >= 0:
+            for e in range(ptr[k], ptr[k + 1]):
+                out_cells[n] = cells[e]
+                n += 1
+        out_ptr[b + 1] = n
+    return n

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from worminator.engine.electrodes import Record, Schedule, Stimulus, fire_csr
-from worminator.engine.kernels import deliver, deliver_serial, empty3
+from worminator.engine.kernels import chosen_sets_csr, deliver, deliver_serial, empty3
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
@@ -65,6 +65,7 @@ class Simulation:
         self.stimuli: list[Stimulus] = []
         self.records: list[Record] = []
         self._allow_fused = fused
+        self._scratch = None
         #: use the lane-parallel busbice kernel for wide batches (False: always per-instance rows).
         self.lane_kernel = True
         self._random_initial_state = random_initial_state
@@ -74,6 +75,7 @@ class Simulation:
     # -- network and state ----------------------------------------------------------------
     def _set_network(self, network: Network) -> None:
         self.network = network
+        self._scratch = None
         model = network.single_model
         self._fused_busbice = (
             self._allow_fused and isinstance(model, BusbiceModel) and network.integer_weights()
@@ -190,6 +192,9 @@ class Simulation:
         keep their state). want_fired: return the fired mask (costs a (B, N) array).
         """
         B, N = self.n_instances, self.network.n_cells
+        if (fire is None and fire_sets is not None and fire_choice is not None and not want_fired
+                and not self.stimuli and self._fused_busbice):
+            return self._step_busbice_sets(fire_sets, fire_choice, active)
         events = []
         if fire is not None:
             fire = np.asarray(fire, dtype=bool)
@@ -203,6 +208,86 @@ class Simulation:
                             record_cells=None, want_fired=want_fired)
         fired = res["fired"][0] if res["fired"] is not None else None
         return TickResult(fired, res["motor"][0, :, 0], res["motor"][0, :, 1])
+
+    def _step_busbice_sets(self, fire_sets, fire_choice, active) -> TickResult:
+        """The closed loop's tick: one tick, per-instance electrode sets, no recording.
+
+        Same kernels as ``run``; only the per-call set-up is trimmed (one robot-hour is
+        18000 such calls).
+        """
+        B = self.n_instances
+        ptr, cells = fire_sets
+        choice = np.asarray(fire_choice, np.int64)
+        if choice.shape != (B,) or (choice.size and choice.max() >= ptr.size - 1):
+            return self.step(None, active, fire_sets=fire_sets, fire_choice=fire_choice, want_fired=True)
+        acc = self._state[0]["acc"]
+        if active is not None and B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel:
+            # Busy robots' brains do not tick: run the lane kernel on the active instances
+            # only (gathered into contiguous lanes), so the cost follows the active count.
+            idx = np.flatnonzero(active)
+            left = np.zeros(B, np.int64)
+            right = np.zeros(B, np.int64)
+            if idx.size:
+                sub = np.asfortranarray(acc[idx])
+                ml, mr = self._tick_busbice_sets(sub, ptr, cells, choice[idx], None)
+                acc[idx] = sub
+                left[idx], right[idx] = ml, mr
+            self.tick += 1
+            return TickResult(None, left, right)
+        ml, mr = self._tick_busbice_sets(acc, ptr, cells, choice, active)
+        self.tick += 1
+        return TickResult(None, ml, mr)
+
+    def _tick_busbice_sets(self, acc, ptr, cells, choice, active):
+        """One tick of ``acc`` (n, N) (a view or a gathered copy); returns (L, R) (n,)."""
+        B = acc.shape[0]
+        key = (B, id(self.network))
+        c = self._scratch.get(key) if self._scratch else None
+        if c is None:
+            max_set = int(np.diff(ptr).max(initial=0))
+            c = {
+                "z1": np.zeros(2, np.int64), "e": np.zeros(0, np.int64),
+                "ev": np.zeros(0, acc.dtype), "inst_ptr": np.zeros(B + 1, np.int64),
+                "inst_cell": np.zeros(B * max(max_set, 1), np.int64), "motor": np.zeros((1, B, 2), np.int64),
+                "act": np.ones((1, B), bool), "e3": empty3(acc.dtype), "e3b": empty3(np.bool_),
+                "headroom": int(np.iinfo(acc.dtype).max) - self._max_in,
+            }
+            if not self._scratch or len(self._scratch) > 64:
+                self._scratch = {}
+            self._scratch[key] = c
+        n = chosen_sets_csr(np.asarray(ptr, np.int64), np.asarray(cells, np.int64), choice, c["inst_ptr"], c["inst_cell"])
+        act = c["act"]
+        act[0] = True if active is None else active
+        pop = self.network.populations[0]
+        synchronous = pop.model.order == "synchronous"
+        e, z1, ev = c["e"], c["z1"], c["ev"]
+        common = (self._left, self._right, self._reset_cells, act, z1, e, c["inst_ptr"], c["inst_cell"][:n],
+                  z1, e, ev, e, ev, c["headroom"], e, c["e3"], c["e3b"], c["motor"])
+        if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel:
+            in_ptr, in_pre, in_w, in_split, out_w = self._csc
+            overflow = np.zeros(((B + LANE_BLOCK - 1) // LANE_BLOCK, 3), np.int64)
+            kernel = run_busbice_lanes if B > LANE_BLOCK and B >= PARALLEL_MIN_WORK // 8 else run_busbice_lanes_serial
+            kernel(acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w, in_split,
+                   self.network.indptr, self.network.post, out_w, synchronous, *common, overflow)
+        else:
+            overflow = np.zeros((B, 3), np.int64)
+            kernel = run_busbice if B > 1 and B >= PARALLEL_MIN_WORK // 8 else run_busbice_serial
+            kernel(acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr, self.network.post,
+                   self._w_int, synchronous, *common, overflow)
+            overflow[:, 2] = np.arange(B)
+        self._raise_overflow(overflow, 0, acc.dtype)
+        m = c["motor"][0]
+        return m[:, 0].copy(), m[:, 1].copy()
+
+    def _raise_overflow(self, overflow, tick_offset, dtype) -> None:
+        if overflow[:, 0].max() >= 0:
+            bad = np.flatnonzero(overflow[:, 0] >= 0)
+            t, i, b = (int(x) for x in overflow[bad[0]])
+            raise SimulationError(
+                f"busbice accumulator of {self.network.cells[i]} in instance {b} left the safe {dtype} range "
+                f"{self.tick + tick_offset + t} ticks in: the next tick could overflow, so the run stopped "
+                f"(reset the simulation{'; use dtype int64' if dtype == np.int32 else ''})"
+            )
 
     def activity(self) -> np.ndarray:
         """(B, N) float32 in [0, 1]: each cell's depolarisation for display (model-defined)."""
@@ -335,14 +420,7 @@ class Simulation:
             kernel(acc, pop.params["threshold"], pop.params["can_fire"], self.network.indptr,
                         self.network.post, self._w_int, synchronous, *common, overflow)
             overflow[:, 2] = np.arange(B)
-        bad = np.flatnonzero(overflow[:, 0] >= 0)
-        if bad.size:
-            t, i, b = (int(x) for x in overflow[bad[0]])
-            raise SimulationError(
-                f"busbice accumulator of {self.network.cells[i]} in instance {b} left the safe {acc.dtype} range "
-                f"{self.tick + t} ticks in: the next tick could overflow, so the run stopped "
-                f"(reset the simulation{'; use dtype int64' if acc.dtype == np.int32 else ''})"
-            )
+        self._raise_overflow(overflow, 0, acc.dtype)
         self.tick += n_ticks
         return {"state": rec_state if record_cells is not None else None,
                 "fired": rec_fired if want_fired else None, "motor": motor}

@@ -19,6 +19,7 @@ import math
 from importlib import metadata
 
 import numpy as np
+from numba import njit
 
 from worminator.body.motor_map import BACKWARD, FORWARD, KIND_BUSBICE, ROTATE_LEFT, ROTATE_RIGHT
 from worminator.body.world import World
@@ -213,13 +214,8 @@ class ClosedLoop:
         e = self.world.motor
         if e.kind != KIND_BUSBICE:
             return np.full(self.n_robots, ACTION_CODE["drive"], np.int8)
-        kinds = e.seg_kind
-        has = lambda k: np.any(kinds[:, : 2] == k, axis=1) & (e.n_seg > 0)  # noqa: E731
-        out = np.full(self.n_robots, ACTION_CODE["stop"], np.int8)
-        out[has(ROTATE_RIGHT)] = ACTION_CODE["rotate_right"]
-        out[has(ROTATE_LEFT)] = ACTION_CODE["rotate_left"]
-        out[has(FORWARD)] = ACTION_CODE["forward"]
-        out[has(BACKWARD)] = ACTION_CODE["backward"]
+        out = np.empty(self.n_robots, np.int8)
+        _classify_programs(e.seg_kind, e.n_seg, out)
         return out
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> Trajectories:
@@ -266,9 +262,32 @@ class ClosedLoop:
         d["perturbations"] = list(self.network.perturbations)
         d["connectome"] = {"name": self.connectome.name, "source": str(self.connectome.source),
                            "cells": self.connectome.n_cells, "edges": self.connectome.n_edges}
+        d["start_x_m"], d["start_y_m"] = (float(v) for v in self.world.arena.start_m)
         d["brain_dt_s"] = self.brain_dt_s
         d["physics_dt_s"] = self.physics_dt_s
         return d
+
+
+_CODE_STOP, _CODE_FWD, _CODE_BWD = ACTION_CODE["stop"], ACTION_CODE["forward"], ACTION_CODE["backward"]
+_CODE_LEFT, _CODE_RIGHT = ACTION_CODE["rotate_left"], ACTION_CODE["rotate_right"]
+
+
+@njit(cache=True)
+def _classify_programs(seg_kind, n_seg, out):
+    """Action code of each robot's program: translation wins over rotation, else stop."""
+    for i in range(seg_kind.shape[0]):
+        code = _CODE_STOP
+        for k in range(min(n_seg[i], seg_kind.shape[1])):
+            s = seg_kind[i, k]
+            if s == BACKWARD:
+                code = _CODE_BWD
+            elif s == FORWARD and code != _CODE_BWD:
+                code = _CODE_FWD
+            elif s == ROTATE_LEFT and code == _CODE_STOP:
+                code = _CODE_LEFT
+            elif s == ROTATE_RIGHT and code == _CODE_STOP:
+                code = _CODE_RIGHT
+        out[i] = code
 
 
 def versions() -> dict[str, str]:
@@ -291,7 +310,7 @@ def replay(path) -> tuple[Trajectories, Trajectories]:
     saved = Trajectories.load(path)
     cfg = dict(saved.config)
     perturbations = cfg.pop("perturbations", [])
-    for k in ("connectome", "brain_dt_s", "physics_dt_s_effective"):
+    for k in ("connectome", "brain_dt_s", "start_x_m", "start_y_m"):
         cfg.pop(k, None)
     cfg["brain_dt_s"] = saved.config.get("brain_dt_s")
     cfg["physics_dt_s"] = saved.config.get("physics_dt_s")

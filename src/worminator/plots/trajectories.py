@@ -25,7 +25,7 @@ def draw_arena(ax, arena) -> None:
         ax.add_patch(Circle((cx, cy), r, fill=False, lw=2.0, color="0.25"))
     for ax_, ay, bx, by in np.asarray(arena.segments).reshape(-1, 4):
         ax.plot([ax_, bx], [ay, by], color="0.25", lw=2.0)
-    x0, x1, y0, y1 = arena.bounds_m()
+    x0, y0, x1, y1 = arena.bounds_m()
     pad = 0.03 * max(x1 - x0, y1 - y0)
     ax.set_xlim(x0 - pad, x1 + pad)
     ax.set_ylim(y0 - pad, y1 + pad)

@@ -1,0 +1,84 @@
+"""``worminator run``: the paper's closed loop on the embedded simulator."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+from worminator.cli.common import add_source_argument
+from worminator.errors import ConfigError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="drive robots in the ring arena with the connectome (the paper's setup)")
+    add_source_argument(p)
+    p.add_argument("--robots", type=int, default=10, help="number of robots (default 10)")
+    p.add_argument("--duration", type=float, default=600.0, metavar="SECONDS", help="simulated seconds (default 600)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every source of variation (default 0)")
+    p.add_argument("--out", type=Path, default=Path("runs/latest"), metavar="DIR",
+                   help="output folder (default runs/latest)")
+    p.add_argument("--model", default="busbice", help="neuron model (default busbice)")
+    p.add_argument("--robot", default="turtlebot3_burger", help="robot profile name or TOML file")
+    p.add_argument("--arena", default="paper", help="arena name or TOML file (default: the paper's 9.5 m ring)")
+    p.add_argument("--sensor-map", default="paper", help="sensor map name or TOML file")
+    p.add_argument("--motor-map", default="busbice", help="motor map: busbice, differential or a TOML file")
+    p.add_argument("--random-initial-state", action="store_true", help="start each brain from a random state")
+    p.add_argument("--record", metavar="CELLS", default=None, help="also record the state of these cells")
+    p.add_argument("--ablate", metavar="CELLS", default=None, help="ablate these cells/groups (e.g. table1-gaba)")
+    p.add_argument("--replay", type=Path, metavar="RUN.parquet", default=None,
+                   help="re-run a saved run from its stored configuration and check it is identical")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from worminator.loop import ClosedLoop, LoopConfig, replay
+
+    if args.replay is not None:
+        saved, again = replay(args.replay)
+        same = saved.equals(again)
+        print(f"replayed {args.replay}: {saved.n_robots} robots, {saved.t_s[-1] if saved.n_ticks else 0:.1f} s: "
+              + ("identical" if same else "DIFFERENT"))
+        return 0 if same else 1
+    if args.robots < 1:
+        raise ConfigError(f"--robots must be >= 1, got {args.robots}")
+    config = LoopConfig(
+        n_robots=args.robots, duration_s=args.duration, seed=args.seed, source=args.source, model=args.model,
+        robot=args.robot, arena=args.arena, sensor_map=args.sensor_map, motor_map=args.motor_map,
+        random_initial_state=args.random_initial_state, record_cells=args.record,
+    )
+    from worminator.connectome import load
+
+    connectome = load(args.source, weight_attr=args.weight_attr, fmt=args.fmt)
+    loop = ClosedLoop(config, connectome=connectome)
+    if args.ablate:
+        loop.set_network(loop.base_network.remove_cells(args.ablate))
+    t0 = time.perf_counter()
+    traj = loop.run(progress=not args.no_progress)
+    wall = time.perf_counter() - t0
+    return _write_outputs(args.out, traj, loop, wall)
+
+
+def _write_outputs(out: Path, traj, loop, wall_s: float) -> int:
+    from worminator.experiments.metrics import summarize
+    from worminator.plots.trajectories import plot_trajectories
+
+    out.mkdir(parents=True, exist_ok=True)
+    traj.save(out / "trajectories.parquet")
+    if getattr(traj, "neural_state", None) is not None:
+        import numpy as np
+
+        np.savez_compressed(out / "neural.npz", cells=np.array(traj.neural_cells), state=traj.neural_state,
+                            t_s=traj.t_s)
+    title = f"{loop.connectome.name or 'connectome'}: {traj.n_robots} robots, {traj.t_s[-1] if traj.n_ticks else 0:.0f} s"
+    figs = plot_trajectories(traj, loop.arena, out / "trajectories", title=title)
+    summary = summarize(traj)
+    summary["wall_s"] = round(wall_s, 3)
+    summary["config"] = traj.config
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(f"{traj.n_robots} robots x {summary['duration_s']:.0f} s simulated in {wall_s:.2f} s")
+    print(f"mean speed {summary['mean_speed_mps']:.4f} m/s (SEM {summary['mean_speed_sem_mps']:.4f}), "
+          f"barrier contacts {summary['barrier_contacts']}, reversals {summary['reversals']}")
+    print(f"wrote {out / 'trajectories.parquet'}, {', '.join(str(f) for f in figs)}, {out / 'summary.json'}")
+    return 0

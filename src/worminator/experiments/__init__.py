@@ -1,0 +1,1 @@
+"""Experiments: perturbations as values, specs, sweeps, behavioural metrics, reports."""
