@@ -21,7 +21,16 @@ from importlib import metadata
 import numpy as np
 from numba import njit
 
-from worminator.body.motor_map import BACKWARD, FORWARD, KIND_BUSBICE, ROTATE_LEFT, ROTATE_RIGHT
+from worminator.body.motor_map import (
+    BACKWARD,
+    FORWARD,
+    KIND_BUSBICE,
+    MAX_SEGMENTS,
+    P_NSEG,
+    ROTATE_LEFT,
+    ROTATE_RIGHT,
+    SEG0,
+)
 from worminator.body.world import World
 from worminator.connectome.types import Connectome
 from worminator.engine import Network, Simulation, compile_network
@@ -185,8 +194,12 @@ class ClosedLoop:
         return tuple(self._ablations)
 
     # -- stepping -------------------------------------------------------------------------
-    def step(self) -> None:
-        """One brain period for every robot (sense, tick, motor program, physics)."""
+    def step(self, electrodes: np.ndarray | None = None) -> None:
+        """One brain period for every robot (sense, tick, motor program, physics).
+
+        electrodes: (B, N) bool, cells to fire instead of what the sensor map chooses (an
+        external controller, e.g. a Gymnasium agent); robots still sense (``touch``).
+        """
         w = self.world
         ticked = ~w.busy
         outcome = w.sense(mask=ticked)
@@ -194,7 +207,12 @@ class ClosedLoop:
         if self._pending:
             fire = np.logical_or.reduce(self._pending)
             self._pending.clear()
-        res = self.sim.step(fire, active=ticked, fire_sets=self._fire_sets, fire_choice=outcome,
+        choice = outcome
+        if electrodes is not None:
+            electrodes = np.asarray(electrodes, bool)
+            fire = electrodes if fire is None else (fire | electrodes)
+            choice = np.full(self.n_robots, -1, np.int64)
+        res = self.sim.step(fire, active=ticked, fire_sets=self._fire_sets, fire_choice=choice,
                             want_fired=self.want_fired)
         left, right = res.motor_left, res.motor_right
         w.act(left, right, ticked, dt_s=self.physics_dt_s)
@@ -215,7 +233,7 @@ class ClosedLoop:
         if e.kind != KIND_BUSBICE:
             return np.full(self.n_robots, ACTION_CODE["drive"], np.int8)
         out = np.empty(self.n_robots, np.int8)
-        _classify_programs(e.seg_kind, e.n_seg, out)
+        _classify_programs(e.prog, out)
         return out
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> Trajectories:
@@ -273,12 +291,13 @@ _CODE_LEFT, _CODE_RIGHT = ACTION_CODE["rotate_left"], ACTION_CODE["rotate_right"
 
 
 @njit(cache=True)
-def _classify_programs(seg_kind, n_seg, out):
-    """Action code of each robot's program: translation wins over rotation, else stop."""
-    for i in range(seg_kind.shape[0]):
+def _classify_programs(prog, out):
+    """Action code of each robot's program (MotorExecutor.prog rows): translation wins
+    over rotation, else stop."""
+    for i in range(prog.shape[0]):
         code = _CODE_STOP
-        for k in range(min(n_seg[i], seg_kind.shape[1])):
-            s = seg_kind[i, k]
+        for k in range(min(int(prog[i, P_NSEG]), MAX_SEGMENTS)):
+            s = int(prog[i, SEG0 + 4 * k])
             if s == BACKWARD:
                 code = _CODE_BWD
             elif s == FORWARD and code != _CODE_BWD:

@@ -1,0 +1,133 @@
+"""Gymnasium adapter: a thin layer over the closed-loop runner (the engine is not a gym.Env).
+
+``WorminatorEnv`` (registered as ``Worminator/ClosedLoop-v0``) is one robot;
+``WorminatorVectorEnv`` steps a batch of robots with one ClosedLoop (one kernel call per
+tick for the whole batch, not one env per robot).
+
+The agent plays the sensor map: each step it chooses which of the sensory cells to fire by
+electrode (``MultiBinary`` over ``input_cells``, by default the paper's nose-touch and food
+neurons); the connectome and the motor map drive the robot. Observations: the frontal laser
+beams the sensor map reads (m), the last motor readout (L, R) and the pose. Reward: metres
+travelled in the step (exploration), or ``reward_fn(loop) -> (B,) array``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from worminator.loop import ClosedLoop, LoopConfig
+
+ENV_ID = "Worminator/ClosedLoop-v0"
+
+
+class _Core:
+    """What both envs share: the loop, the spaces, observation and reward."""
+
+    def __init__(self, config: LoopConfig, input_cells: str | None, reward_fn, max_ticks: int | None):
+        self.loop = ClosedLoop(config)
+        names = input_cells or ",".join(sorted({n for ns in self.loop.world.sensor_map.outcome_neurons for n in ns}))
+        self.input_idx = self.loop.network.select(names)
+        self.input_names = tuple(self.loop.network.cells[i] for i in self.input_idx)
+        c = self.loop.world._compiled
+        self.beams = c.beams
+        rmax = self.loop.world.scanner.range_max_m
+        self.obs_space = spaces.Dict({
+            "ranges_m": spaces.Box(0.0, np.inf, shape=(self.beams.size,), dtype=np.float64),
+            "motor": spaces.Box(-np.inf, np.inf, shape=(2,), dtype=np.float64),
+            "pose": spaces.Box(-np.inf, np.inf, shape=(3,), dtype=np.float64),
+        })
+        self.act_space = spaces.MultiBinary(self.input_idx.size)
+        self.reward_fn = reward_fn
+        self.max_ticks = max_ticks or int(round(config.duration_s / self.loop.brain_dt_s))
+        self._range_max = rmax
+
+    def observe(self) -> dict[str, np.ndarray]:
+        ranges = self.loop.world.scan(beams=self.beams)
+        ranges = np.where(np.isfinite(ranges), ranges, self._range_max)
+        motor = np.stack([self.loop.motor_left, self.loop.motor_right], axis=1).astype(np.float64)
+        return {"ranges_m": ranges, "motor": motor, "pose": self.loop.pose}
+
+    def step(self, action: np.ndarray) -> tuple[dict, np.ndarray, np.ndarray, np.ndarray]:
+        a = np.asarray(action).reshape(self.loop.n_robots, self.input_idx.size).astype(bool)
+        fire = np.zeros((self.loop.n_robots, self.loop.network.n_cells), bool)
+        fire[:, self.input_idx] = a
+        before = self.loop.pose[:, :2].copy()
+        self.loop.step(electrodes=fire)
+        if self.reward_fn is not None:
+            reward = np.asarray(self.reward_fn(self.loop), np.float64)
+        else:
+            reward = np.hypot(*(self.loop.pose[:, :2] - before).T)
+        truncated = np.full(self.loop.n_robots, self.loop.n_ticks >= self.max_ticks)
+        terminated = np.zeros(self.loop.n_robots, bool)
+        return self.observe(), reward, terminated, truncated
+
+
+class WorminatorEnv(gym.Env):
+    """One robot in the paper's arena; the agent chooses the sensory electrodes."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, config: LoopConfig | None = None, input_cells: str | None = None,
+                 reward_fn: Callable | None = None, max_ticks: int | None = None) -> None:
+        config = (config or LoopConfig(duration_s=600.0)).replace(n_robots=1)
+        self._core = _Core(config, input_cells, reward_fn, max_ticks)
+        self.observation_space = self._core.obs_space
+        self.action_space = self._core.act_space
+
+    @property
+    def loop(self) -> ClosedLoop:
+        return self._core.loop
+
+    def reset(self, *, seed: int | None = None, options=None):
+        super().reset(seed=seed)
+        self._core.loop.reset(seed=seed)
+        obs = self._core.observe()
+        return {k: v[0] for k, v in obs.items()}, {}
+
+    def step(self, action):
+        obs, r, term, trunc = self._core.step(np.asarray(action)[None])
+        return {k: v[0] for k, v in obs.items()}, float(r[0]), bool(term[0]), bool(trunc[0]), {}
+
+
+class WorminatorVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` robots stepped together by one ClosedLoop (batched brains and bodies)."""
+
+    metadata = {"autoreset_mode": gym.vector.AutoresetMode.NEXT_STEP} if hasattr(gym.vector, "AutoresetMode") else {}
+
+    def __init__(self, num_envs: int, config: LoopConfig | None = None, input_cells: str | None = None,
+                 reward_fn: Callable | None = None, max_ticks: int | None = None) -> None:
+        config = (config or LoopConfig(duration_s=600.0)).replace(n_robots=int(num_envs))
+        self._core = _Core(config, input_cells, reward_fn, max_ticks)
+        self.num_envs = int(num_envs)
+        self.single_observation_space = self._core.obs_space
+        self.single_action_space = self._core.act_space
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = gym.vector.utils.batch_space(self.single_action_space, self.num_envs)
+
+    @property
+    def loop(self) -> ClosedLoop:
+        return self._core.loop
+
+    def reset(self, *, seed: int | None = None, options=None):
+        self._core.loop.reset(seed=seed)
+        return self._core.observe(), {}
+
+    def step(self, actions):
+        obs, r, term, trunc = self._core.step(actions)
+        if trunc.any():  # every robot shares the clock: the whole batch ends together
+            self._core.loop.reset()
+        return obs, r, term, trunc, {}
+
+
+def register() -> None:
+    """Register ``Worminator/ClosedLoop-v0`` (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="worminator.gym:WorminatorEnv",
+                     vector_entry_point="worminator.gym:WorminatorVectorEnv")
+
+
+register()

@@ -1,0 +1,126 @@
+"""The closed loop: determinism, divergence, containment, busy gating, files, replay, Gym."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from worminator.loop import ClosedLoop, LoopConfig, Trajectories, replay
+from worminator.loop.trajectory import ACTION_CODE
+
+RING_M = 9.5
+BURGER_RADIUS_M = 0.105
+
+
+@pytest.fixture(scope="module")
+def paper_run():
+    loop = ClosedLoop(LoopConfig(n_robots=10, duration_s=600.0, seed=0))
+    return loop, loop.run()
+
+
+def test_same_seed_same_trajectories_and_robots_diverge(paper_run):
+    loop, traj = paper_run
+    again = ClosedLoop(LoopConfig(n_robots=10, duration_s=600.0, seed=0)).run()
+    assert traj.equals(again)
+    other = ClosedLoop(LoopConfig(n_robots=10, duration_s=600.0, seed=1)).run()
+    assert not np.array_equal(other.x_m, traj.x_m)
+    # started identically (same pose, same brain), the robots still end in different places
+    end = np.stack([traj.x_m[-1], traj.y_m[-1]], axis=1)
+    assert np.unique(end.round(2), axis=0).shape[0] >= 8
+
+
+def test_robots_stay_inside_the_ring_and_touch_it(paper_run):
+    _, traj = paper_run
+    r = np.hypot(traj.x_m, traj.y_m)
+    assert r.max() <= RING_M - BURGER_RADIUS_M + 1e-9
+    assert traj.touch.any(), "in 10 minutes some robot reaches the barrier"
+    # a touch is only ever sensed within 0.5 m (+ the scanner's noise) of the wall, ahead
+    near = RING_M - r[traj.touch]
+    assert near.max() < 0.5 + BURGER_RADIUS_M + 0.05
+
+
+def test_busbice_brains_pause_while_their_motor_program_runs(paper_run):
+    _, traj = paper_run
+    frac = traj.ticked.mean()
+    assert 0.05 < frac < 0.6  # a 0.5 s program plus 0.5 s pause spans several 0.2 s scans
+    assert np.all(traj.action[~traj.ticked] == ACTION_CODE["none"])
+    assert np.all(traj.motor_left[~traj.ticked] == 0)
+    assert (traj.action == ACTION_CODE["forward"]).any() and (traj.action == ACTION_CODE["backward"]).any()
+
+
+def test_differential_map_ticks_every_period():
+    traj = ClosedLoop(LoopConfig(n_robots=3, duration_s=30.0, motor_map="differential")).run()
+    assert traj.ticked.all()
+    assert (traj.action == ACTION_CODE["drive"]).all()
+
+
+def test_a_robot_alone_moves_as_it_does_in_a_batch():
+    batch = ClosedLoop(LoopConfig(n_robots=4, duration_s=120.0, seed=3)).run()
+    alone = ClosedLoop(LoopConfig(n_robots=1, duration_s=120.0, seed=3)).run()
+    np.testing.assert_array_equal(alone.x_m[:, 0], batch.x_m[:, 0])
+    np.testing.assert_array_equal(alone.heading_rad[:, 0], batch.heading_rad[:, 0])
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), motor=st.sampled_from(["busbice", "differential"]),
+       random_state=st.booleans())
+def test_no_robot_ever_leaves_the_ring(seed, motor, random_state):
+    loop = ClosedLoop(LoopConfig(n_robots=16, duration_s=900.0, seed=seed, motor_map=motor,
+                                 random_initial_state=random_state))
+    traj = loop.run()
+    assert np.hypot(traj.x_m, traj.y_m).max() <= RING_M - BURGER_RADIUS_M + 1e-9
+
+
+def test_save_load_and_replay(tmp_path):
+    loop = ClosedLoop(LoopConfig(n_robots=3, duration_s=60.0, seed=5, record_cells="AVAL,AVAR"))
+    traj = loop.run()
+    assert traj.neural_state.shape == (traj.n_ticks, 3, 2)
+    path = traj.save(tmp_path / "run.parquet")
+    back = Trajectories.load(path)
+    assert back.equals(traj)
+    assert back.config["seed"] == 5 and back.config["connectome"]["cells"] == 397
+    assert "numpy" in back.versions
+    saved, again = replay(path)
+    assert saved.equals(again)
+
+
+def test_live_controls_stimulate_and_ablate():
+    loop = ClosedLoop(LoopConfig(n_robots=2, duration_s=10.0))
+    loop.want_fired = True
+    loop.set_ablation("table1-gaba", True)
+    assert loop.network.removed.sum() == len(loop.connectome.groups()["table1-gaba"])
+    loop.set_ablation("table1-gaba", False)
+    assert not loop.network.removed.any()
+    idx = loop.network.index["AVAL"]
+    loop.stimulate("AVBL", instances=[1])  # AVBL -> AVAL (7 + 0 gap) delivers in robot 1 only
+    loop.step()
+    assert loop.ticked.all()  # both robots start idle, so both brains tick
+    w = loop.network.weight[(loop.network.pre == loop.network.index["AVBL"]) & (loop.network.post == idx)].sum()
+    assert w > 0
+    state = loop.sim.state
+    assert state[1, idx] - state[0, idx] == w
+    assert loop.activity.shape == (2, loop.network.n_cells)
+    assert 0.0 <= loop.activity.min() and loop.activity.max() <= 1.0
+
+
+def test_gymnasium_adapter():
+    import gymnasium as gym
+
+    import worminator.gym as wgym
+
+    env = gym.make(wgym.ENV_ID, max_ticks=20)
+    obs, _ = env.reset(seed=0)
+    assert obs["ranges_m"].shape == (61,)
+    total, steps = 0.0, 0
+    truncated = False
+    while not truncated:
+        obs, reward, terminated, truncated, _ = env.step(env.action_space.sample())
+        total += reward
+        steps += 1
+    assert steps == 20 and total >= 0.0
+    venv = wgym.WorminatorVectorEnv(4, max_ticks=10)
+    obs, _ = venv.reset(seed=1)
+    obs, reward, term, trunc, _ = venv.step(venv.action_space.sample())
+    assert reward.shape == (4,) and obs["pose"].shape == (4, 3)
