@@ -128,7 +128,8 @@ class NodeProcess:
                                      stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
 
     def output(self) -> str:
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors="replace")
 
     def alive(self) -> bool:
@@ -159,3 +160,91 @@ def node_processes(tmp_path):
     yield start
     for node in started:
         node.stop()
+
+
+@pytest.fixture(scope="session")
+def warm_numba():
+    """Compile (or load from numba's cache) the brain's and simulator's kernels once, in this
+    process, so node subprocesses start in seconds even on a fresh checkout."""
+    import numpy as np
+
+    from worminator.ros.brain import BrainCore
+    from worminator.ros.params import BRAIN_PARAMS, SIM_PARAMS, resolve
+    from worminator.ros.simcore import SimCore
+
+    sim = SimCore(resolve(SIM_PARAMS, {}))
+    sim.set_command(0.1, 0.5, 0.0)
+    sim.step(0.02, 0.0)
+    ranges = sim.scan()
+    for motor_map in ("busbice", "differential"):
+        brain = BrainCore(resolve(BRAIN_PARAMS, {"motor_map": motor_map}))
+        brain.warm_up()
+        brain.on_scan(ranges.astype(np.float32), 0.0, np.deg2rad(1.0), 0.12, 3.5, "", 0.0)
+
+
+class Ros2Probe:
+    """An rclpy node in this process that records what it hears (spun in a thread)."""
+
+    def __init__(self) -> None:
+        import threading
+
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.rclpy = rclpy
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("worminator_test_probe", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.lock = threading.Lock()
+        self.messages: dict[str, list[tuple[float, object]]] = {}
+        self._running = True
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        while self._running and self.context.ok():
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def listen(self, msg_type, topic: str, qos=10) -> None:
+        self.messages.setdefault(topic, [])
+
+        def cb(msg, topic=topic):
+            with self.lock:
+                self.messages[topic].append((time.time(), msg))
+
+        with self.lock:
+            self.node.create_subscription(msg_type, topic, cb, qos)
+
+    def got(self, topic: str) -> list[tuple[float, object]]:
+        with self.lock:
+            return list(self.messages.get(topic, []))
+
+    def wait_for(self, predicate, timeout: float, what: str, node=None):
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            value = predicate()
+            if value:
+                return value
+            if node is not None and not node.alive():
+                pytest.fail(f"node exited while waiting for {what}:\n{node.output()[-3000:]}")
+            time.sleep(0.05)
+        extra = f"\nnode output:\n{node.output()[-3000:]}" if node is not None else ""
+        pytest.fail(f"timed out after {timeout} s waiting for {what}{extra}")
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=2)
+        self.executor.shutdown(timeout_sec=1)
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros2_probe(ros2_env):
+    probe = Ros2Probe()
+    yield probe
+    probe.close()

@@ -145,11 +145,8 @@ class BrainCore:
 
     def command(self) -> tuple[float, float]:
         """(v_mps, omega_radps) the motor program commands now."""
-        ex = self.executor
-        k = int(ex.seg_idx[0])
-        if k < int(ex.n_seg[0]):
-            return float(ex.seg_v_mps[0, k]), float(ex.seg_omega_radps[0, k])
-        return float(ex.idle_v_mps[0]), float(ex.idle_omega_radps[0])
+        v, w = self.executor.command  # a property
+        return float(v[0]), float(w[0])
 
     def halt(self) -> None:
         """Drop the running program; the motors stand still until the next tick."""

@@ -1,0 +1,167 @@
+"""ROS 2 nodes over real rclpy and Fast DDS, pinned to loopback (see conftest.py)."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+CLI = "import sys; from worminator.cli import main; sys.exit(main())"
+
+pytestmark = [pytest.mark.ros2, pytest.mark.timeout(120)]
+
+TOUCH_NEURONS = {"FLPR", "FLPL", "ASHL", "ASHR", "IL1VL", "IL1VR", "OLQDL", "OLQDR", "OLQVR", "OLQVL"}
+STARTUP_S = 90  # a fresh checkout compiles numba kernels first (warm_numba does it once)
+
+
+def _latched_qos():
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def test_sim_and_brain_close_the_loop(ros2_env, ros2_probe, node_processes, warm_numba):
+    from geometry_msgs.msg import Twist
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import Float32MultiArray, String
+
+    probe = ros2_probe
+    for t, topic in ((Twist, "/cmd_vel"), (Odometry, "/odom"), (String, "/worminator/status"),
+                     (Float32MultiArray, "/worminator/activity")):
+        probe.listen(t, topic)
+    probe.listen(String, "/worminator/cells", _latched_qos())
+    # facing the 9.5 m barrier ring from 0.4 m away (the laser sits 3.2 cm behind the axle)
+    sim = node_processes(["ros2", "sim", "-p", "start_x_m:=9.1", "-p", "start_heading_deg:=0.0"], ros2_env)
+    brain = node_processes(["ros2", "brain"], ros2_env)
+
+    layout = json.loads(probe.wait_for(lambda: probe.got("/worminator/cells"), STARTUP_S, "the cell layout",
+                                       brain)[0][1].data)
+    cells = layout["cells"]
+    assert layout["rows"] == ["state", "fired", "stimulated"] and len(cells) == 397
+
+    def turned_or_reversed():
+        return [m for _, m in probe.got("/cmd_vel") if m.linear.x < 0 or m.angular.z != 0]
+
+    probe.wait_for(turned_or_reversed, 40, "a command that turns or reverses", brain)
+    statuses = [json.loads(m.data) for _, m in probe.got("/worminator/status")]
+    touch = [s for s in statuses if s["outcome"] == "touch"]
+    assert touch, statuses
+    assert set(touch[0]["stimulated"]) == TOUCH_NEURONS
+    # the activity of a touch tick: the nose-touch neurons were fired by the laser's electrode
+    acts = probe.got("/worminator/activity")
+    tick_of = {s["tick"]: s["outcome"] for s in statuses}
+    first_touch = next(i for i, s in enumerate(statuses) if s["outcome"] == "touch")
+    a = np.asarray(acts[first_touch][1].data, np.float32).reshape(3, len(cells))
+    assert {cells[i] for i in np.flatnonzero(a[2])} == TOUCH_NEURONS
+    assert tick_of[statuses[first_touch]["tick"]] == "touch"
+    # the robot moved: its odometry changed from the start pose
+    odom = probe.wait_for(lambda: probe.got("/odom"), 10, "odometry", sim)
+
+    def moved():
+        last = probe.got("/odom")[-1][1]
+        q = last.pose.pose.orientation
+        heading = 2 * math.atan2(q.z, q.w)
+        return abs(heading) > 0.05 or abs(last.pose.pose.position.x - 9.1) > 0.01
+
+    probe.wait_for(moved, 20, "the robot to move", sim)
+    assert odom[0][1].header.frame_id == "odom" and odom[0][1].child_frame_id == "base_footprint"
+    names = dict(probe.node.get_topic_names_and_types())
+    assert names["/scan"] == ["sensor_msgs/msg/LaserScan"] and names["/cmd_vel"] == ["geometry_msgs/msg/Twist"]
+    assert names["/odom"] == ["nav_msgs/msg/Odometry"]
+
+    # SIGTERM: the brain publishes zero velocity on its way out and reports its latency
+    t_stop = time.time()
+    assert brain.stop(signal.SIGTERM) == 0
+    after = [m for t, m in probe.got("/cmd_vel") if t >= t_stop]
+    assert after and after[-1].linear.x == 0 and after[-1].angular.z == 0
+    out = brain.output()
+    assert "scan-to-command latency over" in out and "p50" in out and "p99" in out
+    assert "SIGTERM: published zero velocity" in out and "Traceback" not in out
+
+
+def _scan(angle_min: float, n: int, wall_at: list[int] | None, stamp):
+    from sensor_msgs.msg import LaserScan
+
+    m = LaserScan()
+    m.header.stamp = stamp
+    m.header.frame_id = "laser"
+    m.angle_min = angle_min
+    m.angle_increment = 2 * math.pi / n
+    m.angle_max = angle_min + (n - 1) * m.angle_increment
+    m.range_min = 0.12
+    m.range_max = 3.5
+    r = np.full(n, 2.0, np.float32)
+    if wall_at:
+        r[wall_at] = 0.3
+    m.ranges = r.tolist()
+    return m
+
+
+def test_brain_parameters_twist_stamped_sector_and_watchdog(ros2_env, ros2_probe, node_processes, warm_numba):
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.qos import qos_profile_sensor_data
+    from sensor_msgs.msg import LaserScan
+    from std_msgs.msg import String
+
+    probe = ros2_probe
+    probe.listen(TwistStamped, "/robot/cmd_vel")
+    probe.listen(String, "/robot/status")
+    scan_pub = probe.node.create_publisher(LaserScan, "/robot/scan", qos_profile_sensor_data)
+    brain = node_processes(["ros2", "brain", "-p", "scan_topic:=/robot/scan", "-p", "cmd_vel_stamped:=true",
+                            "-p", "cmd_vel_frame_id:=base_footprint", "-p", "motor_map:=differential",
+                            "--ros-args", "-p", "cmd_vel_topic:=/robot/cmd_vel", "-p", "status_topic:=/robot/status",
+                            "-p", "watchdog_timeout_s:=0.5"], ros2_env)
+    probe.wait_for(lambda: "brain up" in brain.output(), STARTUP_S, "the brain to start", brain)
+    # beam 0 points backwards (angle_min = -pi): forward is beam 180; the wall is there
+    # from scan 30 on, and behind the robot (beam 0) before: that must not count as touch
+    n_scans = 60
+    for k in range(n_scans):
+        wall = [178, 179, 180, 181, 182] if k >= 30 else [0, 1, 359]
+        scan_pub.publish(_scan(-math.pi, 360, wall, probe.node.get_clock().now().to_msg()))
+        time.sleep(0.05)
+    t_last_scan = time.time()
+    statuses = probe.wait_for(lambda: [json.loads(m.data) for _, m in probe.got("/robot/status")]
+                              if len(probe.got("/robot/status")) >= n_scans - 5 else None, 10, "status messages", brain)
+    outcomes = [s["outcome"] for s in statuses]
+    assert set(outcomes[:25]) == {"food"} and set(outcomes[-25:]) == {"touch"}, outcomes
+    assert set(statuses[-1]["stimulated"]) == TOUCH_NEURONS
+    cmds = probe.got("/robot/cmd_vel")
+    assert cmds and all(m.header.frame_id == "base_footprint" for _, m in cmds)
+    assert "/cmd_vel" not in dict(probe.node.get_topic_names_and_types())  # the parameter moved it
+
+    # the scans stop: the watchdog commands zero velocity within its 0.5 s timeout
+    probe.wait_for(lambda: "commanding zero velocity" in brain.output(), 5, "the watchdog", brain)
+    time.sleep(0.8)  # the zero is re-published every watchdog_repeat_s (0.5 s)
+    late = [(t, m) for t, m in probe.got("/robot/cmd_vel") if t > t_last_scan + 0.5 + 0.25]
+    assert late and all(m.twist.linear.x == 0 and m.twist.angular.z == 0 for _, m in late)
+    zero_after = [t for t, m in probe.got("/robot/cmd_vel")
+                  if t > t_last_scan and m.twist.linear.x == 0 and m.twist.angular.z == 0]
+    assert zero_after and zero_after[0] - t_last_scan < 0.5 + 0.25
+    assert "no scan on /robot/scan for 0.5 s: commanding zero velocity" in brain.output()
+
+    # SIGINT: zero velocity on the way out, latency percentiles printed
+    assert brain.stop(signal.SIGINT) == 0
+    out = brain.output()
+    assert "SIGINT: published zero velocity on /robot/cmd_vel" in out
+    line = next(x for x in out.splitlines() if x.startswith("scan-to-command latency over"))
+    assert "p50" in line and "p99" in line
+
+
+@pytest.mark.parametrize(("args", "words"), [
+    (["-p", "motor_map:=no_such_map"], "no_such_map"),
+    (["--ros-args", "-p", "no_such_param:=1"], "unknown parameter 'no_such_param'"),
+    (["-p", "watchdog_timeout_s:=-1"], "watchdog_timeout_s"),
+])
+def test_bad_parameters_give_one_line_errors(ros2_env, args, words):
+    proc = subprocess.run([sys.executable, "-c", CLI, "ros2", "brain", *args], env=ros2_env, capture_output=True,
+                          text=True, timeout=STARTUP_S)
+    assert proc.returncode == 2, proc.stderr
+    err = proc.stderr.strip().splitlines()
+    assert err[-1].startswith("worminator ros2: error:") and words in err[-1]
+    assert "Traceback" not in proc.stderr
