@@ -58,7 +58,7 @@ class Client:
     def __init__(self, ws_url: str, origin: str | None = None) -> None:
         from websockets.sync.client import connect
 
-        self._cm = connect(ws_url, origin=origin, open_timeout=10, compression=None)
+        self._cm = connect(ws_url, origin=origin, open_timeout=10, close_timeout=1, compression=None)
         self.ws = self._cm.__enter__()
         self.texts: list[dict] = []
         first = json.loads(self.ws.recv(10))

@@ -83,6 +83,26 @@ def test_parse_message_accepts_every_type():
         parse_message(b'{"type": "pause"}')
 
 
+def test_a_viewer_that_drops_frames_keeps_their_spikes():
+    from worminator.viz.driver import Snapshot
+    from worminator.viz.server import _Viewer
+
+    def snap(tick, fired_cells):
+        fired = np.zeros((2, 4), bool)
+        fired[1, fired_cells] = True
+        return Snapshot(0.2 * tick, tick, 1.0, 0, np.zeros((2, 3)), np.zeros(2, bool), np.zeros(2, np.int8),
+                        np.full((2, 4), 0.5, np.float32), fired, 0)
+
+    v = _Viewer(ws=None, focus=1)
+    for tick, cells in ((1, [0]), (2, []), (3, [3])):
+        v.offer(snap(tick, cells))
+    f = unpack_frame(v.take_frame())
+    assert v.dropped_frames == 2 and f.tick == 3 and f.focus_robot == 1
+    assert f.fired.tolist() == [1, 0, 0, 1]
+    v.offer(snap(4, []))
+    assert unpack_frame(v.take_frame()).fired.tolist() == [0, 0, 0, 0]
+
+
 # -- live ----------------------------------------------------------------------------------------
 
 

@@ -28,13 +28,14 @@ from http import HTTPStatus
 from pathlib import Path
 from urllib.parse import unquote
 
+import numpy as np
+
 from worminator.errors import WorminatorError
 from worminator.viz.protocol import (
     MAX_MESSAGE_BYTES,
     PROTOCOL_VERSION,
     ProtocolError,
     error_message,
-    frame_words,
     pack_frame,
     parse_message,
 )
@@ -63,9 +64,12 @@ class VizError(WorminatorError):
 
 @dataclass(eq=False)
 class _Viewer:
+    """One connected page: its focus robot, a one-slot frame mailbox and a text queue."""
+
     ws: object
     focus: int = 0
-    frame: bytes | None = None
+    snap: object = None  # the newest Snapshot not yet sent
+    fired: np.ndarray | None = None  # fired cells over every snapshot since the last frame sent
     texts: deque = field(default_factory=deque)
     wake: asyncio.Event = field(default_factory=asyncio.Event)
     sent_frames: int = 0
@@ -78,11 +82,26 @@ class _Viewer:
         self.wake.set()
         return True
 
-    def offer_frame(self, frame: bytes) -> None:
-        if self.frame is not None:
+    def offer(self, snap) -> None:
+        """Put the newest snapshot in the mailbox. One not sent yet is replaced (a dropped
+        frame), but its spikes carry over: a slow viewer sees fewer frames, never fewer spikes."""
+        focus = min(self.focus, snap.poses.shape[0] - 1)
+        new = None if snap.fired is None else snap.fired[focus]
+        if self.snap is not None:
             self.dropped_frames += 1
-        self.frame = frame
+            if new is not None and self.fired is not None and self.fired.shape == new.shape:
+                new = self.fired | new
+        self.fired = None if new is None else np.array(new, bool)
+        self.snap = snap
         self.wake.set()
+
+    def take_frame(self) -> bytes:
+        snap, fired = self.snap, self.fired
+        self.snap = self.fired = None
+        focus = min(self.focus, snap.poses.shape[0] - 1)
+        act = None if snap.activity is None else snap.activity[focus]
+        return pack_frame(snap.t_s, snap.tick, snap.speed, snap.flags, focus, snap.poses, snap.touch,
+                          snap.action, act, fired)
 
 
 def _host_of(host_header: str) -> str:
@@ -138,7 +157,7 @@ class VizServer:
                 self._handler, self.host, self.port,
                 process_request=self._process_request,
                 compression=None, max_size=MAX_MESSAGE_BYTES, max_queue=64,
-                server_header=None, ping_interval=20, ping_timeout=20,
+                server_header=None, ping_interval=20, ping_timeout=20, close_timeout=2,
             )
         except OSError as exc:
             raise VizError(f"cannot listen on {self.host}:{self.port}: {exc.strerror or exc}"
@@ -278,9 +297,8 @@ class VizServer:
                 viewer.wake.clear()
                 while viewer.texts:
                     await ws.send(viewer.texts.popleft())
-                if viewer.frame is not None:
-                    frame, viewer.frame = viewer.frame, None
-                    await ws.send(frame)
+                if viewer.snap is not None:
+                    await ws.send(viewer.take_frame())
                     viewer.sent_frames += 1
         except ConnectionClosed:
             pass
@@ -341,20 +359,8 @@ class VizServer:
             text = json.dumps(self.driver.status())
             for v in list(self._viewers):
                 v.send_text(text)
-        if not self._viewers:
-            return
-        cache: dict[int, bytes] = {}
         for v in list(self._viewers):
-            focus = min(v.focus, snap.poses.shape[0] - 1)
-            frame = cache.get(focus)
-            if frame is None:
-                act = None if snap.activity is None else snap.activity[focus]
-                fired = None if snap.fired is None else snap.fired[focus]
-                frame = pack_frame(snap.t_s, snap.tick, snap.speed, snap.flags, focus, snap.poses,
-                                   snap.touch, snap.action, act, fired)
-                assert len(frame) == 4 * frame_words(snap.poses.shape[0], 0 if act is None else act.size)
-                cache[focus] = frame
-            v.offer_frame(frame)
+            v.offer(snap)
 
     @property
     def viewers(self) -> int:

@@ -18,6 +18,7 @@
   const TRACE_SAMPLES = 400;
   const MAX_TRAIL = 6000;
   const MAX_TOUCH_MARKS = 2000;
+  const TABLE1_LABELS = { "table1-gaba": "GABA", "table1-serotonin": "serotonin", "table1-dopamine": "dopamine" };
   const COLORS = {
     bg: "#0b0d10", pane: "#0f1216", divider: "#232a32", label: "#8a939e",
     cell: "#d0d4d9", motor: "#e3413a", removed: "#4a5058", highlight: [173, 224, 255],
@@ -92,6 +93,7 @@
     S.kinds = h.kinds;
     S.isMotor = h.kinds.map((k) => k === "motor" || k === "muscle");
     S.pulse = new Float32Array(h.cells.length);
+    S.lastFired = new Float64Array(h.cells.length).fill(-1);
     S.focus = 0;
     S.layout = h.layouts[h.layout] ? h.layout : "arbitrary";
     fill(el.layout, Object.keys(h.layouts).map((k) => [k, k]), S.layout);
@@ -141,7 +143,7 @@
       box.type = "checkbox"; box.dataset.group = g; box.checked = h.ablated.includes(g);
       box.addEventListener("change", () => send({ type: "ablate", target: g, on: box.checked }));
       const name = document.createElement("span");
-      name.textContent = table1.has(g) ? `Table 1: ${g.replace("table1-", "")}` : g;
+      name.textContent = table1.has(g) ? `Table 1: ${TABLE1_LABELS[g] || g.replace("table1-", "")}` : g;
       const count = document.createElement("span"); count.className = "count"; count.textContent = h.groups[g].length;
       label.append(box, name, count);
       nodes.push(label);
@@ -164,6 +166,8 @@
     }
     el.speedOut.textContent = fmtSpeed(st.speed);
     if (st.error) note(`the run stopped: ${st.error}`, "error");
+    else if (st.warming && !st.paused) note("preparing the run (compiling its kernels on the first tick)…", "warn");
+    else if (el.message.textContent.startsWith("preparing the run")) note("");
   }
 
   function fmtSpeed(s) { return "×" + (s >= 10 ? s.toFixed(0) : s >= 1 ? s.toFixed(1) : s.toFixed(2)); }
@@ -176,6 +180,7 @@
     S.traceV = S.traces.map(() => []);
     S.lastTick = -1;
     if (S.pulse) S.pulse.fill(0);
+    if (S.lastFired) S.lastFired.fill(-1);
   }
 
   // ---- frames ------------------------------------------------------------------------------------
@@ -204,7 +209,7 @@
     S.frame = f;
     S.frames++;
     if (f.nCells && S.pulse) {
-      for (let i = 0; i < f.nCells; i++) if (f.fired[i] > 0) S.pulse[i] = 1;
+      for (let i = 0; i < f.nCells; i++) if (f.fired[i] > 0) { S.pulse[i] = 1; S.lastFired[i] = f.tick; }
     }
     if (f.tick !== S.lastTick) {
       if (f.tick < S.lastTick) clearRun();
@@ -354,7 +359,7 @@
     const lay = h.layouts[S.layout];
     const pitch = cellPitch();
     const dot = Math.max(Math.min(pitch * 0.32, 9), 2.5);
-    const grow = pitch * 1.25;
+    const grow = pitch * 0.95;
     p.noStroke();
     p.fill(COLORS.label); p.textAlign(p.LEFT, p.BASELINE); p.textSize(11);
     for (const lab of lay.labels) p.text(lab.text, S.geometry.neural.x + lab.x * S.geometry.neural.s, S.geometry.neural.y + lab.y * S.geometry.neural.s);
@@ -366,7 +371,7 @@
       const a = Math.max(act ? act[i] : 0, S.pulse[i]);
       if (a < 0.02) continue;
       const [x, y] = cellXY(i);
-      p.fill(hr, hg, hb, 60 + 150 * a);
+      p.fill(hr, hg, hb, 70 + 110 * a);
       p.circle(x, y, dot + a * grow);
     }
     for (let i = 0; i < h.cells.length; i++) {
@@ -493,9 +498,9 @@
       const n = S.traceT.length;
       if (n < 2) return;
       const t0 = S.traceT[0], t1 = S.traceT[n - 1];
-      p.textAlign(p.LEFT, p.TOP); p.text(`${t0.toFixed(1)} s`, L, Tp + h + 3);
+      const X = (k) => L + ((k + TRACE_SAMPLES - n) / (TRACE_SAMPLES - 1)) * w;
+      p.textAlign(p.LEFT, p.TOP); p.text(`${t0.toFixed(1)} s`, Math.min(X(0), L + w - 90), Tp + h + 3);
       p.textAlign(p.RIGHT, p.TOP); p.text(`${t1.toFixed(1)} s`, L + w, Tp + h + 3);
-      const X = (k) => L + (k / (TRACE_SAMPLES - 1)) * w + (TRACE_SAMPLES - n) / (TRACE_SAMPLES - 1) * w;
       S.traceV.forEach((vals, j) => {
         p.stroke(traceColor(j)); p.strokeWeight(1.4); p.noFill();
         p.beginShape();
@@ -543,6 +548,8 @@
     get frames() { return S.frames; },
     get frame() { return S.frame; },
     get traces() { return S.traces.map((i) => S.hello.cells[i]); },
+    /** the tick at which the stream last showed this cell firing (-1: not since the reset) */
+    lastFiredTick(name) { const i = S.index.get(name); return i === undefined ? null : S.lastFired[i]; },
     /** page (client) coordinates of a cell's dot in the current layout */
     cellClientXY(name) {
       const i = S.index.get(name);
