@@ -108,6 +108,7 @@ class BrainNode:
 
         self.rospy = rospy
         self.lock = threading.Lock()
+        self.stopping = False  # set by stop_robot: callbacks (on rospy threads) then do nothing
         p = self.params = _read_params(rospy, BRAIN_PARAMS)
         self.stamped = p["cmd_vel_stamped"]
         self.latency_json = latency_json
@@ -129,8 +130,10 @@ class BrainNode:
                                 stride=len(ACTIVITY_ROWS) * n),
             MultiArrayDimension(label="cell", size=n, stride=n),
         ]
-        rospy.Subscriber(p["scan_topic"], LaserScan, self.on_scan, queue_size=1, tcp_nodelay=True)
-        rospy.Subscriber(p["odom_topic"], Odometry, self.on_odom, queue_size=1, tcp_nodelay=True)
+        self.subscribers = [
+            rospy.Subscriber(p["scan_topic"], LaserScan, self.on_scan, queue_size=1, tcp_nodelay=True),
+            rospy.Subscriber(p["odom_topic"], Odometry, self.on_odom, queue_size=1, tcp_nodelay=True),
+        ]
         self.timer = rospy.Timer(rospy.Duration(1.0 / CONTROL_RATE_HZ), self.on_control)
         self.log("info",
                  f"brain up: {p['connectome']} ({n} cells, model {p['model']}), sensor map {p['sensor_map']}, "
@@ -171,6 +174,8 @@ class BrainNode:
         ranges = np.asarray(msg.ranges, np.float32)
         stamp = msg.header.stamp.to_sec()
         with self.lock:
+            if self.stopping:
+                return
             self.driver.on_scan(ranges, msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max,
                                 msg.header.frame_id, stamp, t0, c0)
 
@@ -181,13 +186,17 @@ class BrainNode:
 
     def on_control(self, _event) -> None:
         with self.lock:
-            self.driver.on_control()
+            if not self.stopping:
+                self.driver.on_control()
 
     # -- shutdown -------------------------------------------------------------------------
     def stop_robot(self) -> None:
         """Stop the control timer, publish zero velocity and give it time to leave."""
-        self.timer.shutdown()
         with self.lock:
+            self.stopping = True
+            self.timer.shutdown()
+            for sub in self.subscribers:
+                sub.unregister()
             for _ in range(3):
                 self.cmd_pub.publish(_twist(0.0, 0.0, self.stamped, self.params["cmd_vel_frame_id"], self.rospy))
         time.sleep(0.3)  # rospy publishes from a queue thread: let the zero go out
