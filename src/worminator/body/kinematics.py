@@ -1,0 +1,496 @@
+"""Exact unicycle kinematics with velocity/acceleration limits and exact wall contact.
+
+Motion model (per robot, world frame, REP 103): pose (x, y, heading), body velocity
+(v forward, omega counter-clockwise). Over a time ``t`` at constant (v, omega) the robot
+follows the exact arc
+
+    x(t) = x + v t sinc(omega t / 2) cos(heading + omega t / 2)
+    y(t) = y + v t sinc(omega t / 2) sin(heading + omega t / 2),   heading(t) = heading + omega t
+
+(a straight line when omega = 0; the sinc form has no 0/0 at omega -> 0).
+
+Limits: a command is clipped to |v| <= max_linear_mps and |omega| <= max_angular_radps
+(each alone, as turtlebot3_teleop and the Gazebo diff-drive plugin do). Velocity then moves
+toward the command at the profile's acceleration limits (linear ramps; ``inf`` = instant).
+While a ramp runs, time is cut into sub-steps (and at the instants a ramp ends), each
+driven at the sub-step's exact mean velocity as one arc: heading and path length are then
+exact, and the position error of a sub-step of length h is (|v| alpha + a |omega|) h^3 / 12
+(alpha, a: the angular and linear acceleration), so h is chosen to keep it below
+``RAMP_TOLERANCE_M`` = 1e-5 m (a hundredth of the default actuation noise over
+a 0.5 s segment). Ramps that only turn in place or only drive straight are
+exact in one piece; at constant velocity one tick is one exact arc.
+
+Contact: the robot is a disc of ``radius_m`` and every arena primitive is a wall it cannot
+cross. Along each arc the first time the disc comes within ``CONTACT_GAP_M`` of a wall is
+found in closed form: circle/arc and line/arc intersections are written in the robot's
+frame with t = tan(kappa s / 2) (kappa = omega / v, s = path length), which turns both into
+quadratics whose coefficients stay well conditioned from straight lines (kappa = 0) to
+tight turns. Translation stops where the gap first reaches 2 * CONTACT_GAP_M (so a robot at
+rest on a wall is between 1 and 2 nm from it: touching, never overlapping), forward speed
+drops to 0 (the wall stopped it) and the heading keeps integrating omega for the rest of the
+step (the wheels turn it in place against the wall). Rotating in place is always free: the
+disc's footprint does not change.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from worminator.body.arena import Arena, distance_to_walls, segment_distance
+from worminator.body.robots import RobotProfile
+from worminator.errors import ConfigError
+
+#: a robot stopped by a wall ends between 1 and 2 of these from it (metres).
+CONTACT_GAP_M = 1e-9
+#: largest position error (metres) one sub-step of a velocity ramp may make.
+RAMP_TOLERANCE_M = 1e-5
+#: translations shorter than this (metres) are dropped.
+MIN_TRAVEL_M = 1e-13
+_HALF_PI = 0.5 * math.pi
+_TWO_PI = 2.0 * math.pi
+
+#: layout of the ``limits`` array the kernels take (see :func:`limits_array`).
+LIM_V, LIM_W, LIM_AV, LIM_AW, LIM_RADIUS = range(5)
+
+
+def limits_array(robot: RobotProfile) -> np.ndarray:
+    """(5,) float64 [max_linear, max_angular, linear accel, angular accel, radius]."""
+    return np.array([robot.max_linear_mps, robot.max_angular_radps, robot.max_linear_accel_mps2,
+                     robot.max_angular_accel_radps2, robot.radius_m], np.float64)
+
+
+# -- exact arcs ---------------------------------------------------------------------------
+@njit(cache=True, inline="always")
+def sinc(x):
+    """sin(x) / x, 1 at 0 (series below 1e-4, where it is exact to double precision)."""
+    if abs(x) < 1e-4:
+        x2 = x * x
+        return 1.0 - x2 / 6.0 + x2 * x2 / 120.0
+    return np.sin(x) / x
+
+
+@njit(cache=True, inline="always")
+def arc_displacement(v, w, heading, t):
+    """(dx, dy) after ``t`` seconds at constant (v, w) from ``heading``: the exact arc."""
+    h = 0.5 * w * t
+    s = v * t * sinc(h)
+    a = heading + h
+    return s * np.cos(a), s * np.sin(a)
+
+
+@njit(cache=True, inline="always")
+def _half_turn(d):
+    """(sin d, cos d, sin(d) / d) with Taylor polynomials for |d| <= 0.35 (truncation below
+    1e-19, i.e. correctly rounded to about 1 ulp) and libm beyond."""
+    if abs(d) <= 0.35:
+        x2 = d * d
+        sinc_d = 1.0 + x2 * (-1.0 / 6.0 + x2 * (1.0 / 120.0 + x2 * (-1.0 / 5040.0 + x2 * (
+            1.0 / 362880.0 + x2 * (-1.0 / 39916800.0 + x2 * (1.0 / 6227020800.0))))))
+        cos_d = 1.0 + x2 * (-0.5 + x2 * (1.0 / 24.0 + x2 * (-1.0 / 720.0 + x2 * (1.0 / 40320.0 + x2 * (
+            -1.0 / 3628800.0 + x2 * (1.0 / 479001600.0 + x2 * (-1.0 / 87178291200.0)))))))
+        return d * sinc_d, cos_d, sinc_d
+    sd = np.sin(d)
+    return sd, np.cos(d), sd / d
+
+
+@njit(cache=True, inline="always")
+def arc_step(v, w, t, ch, sh):
+    """Exact arc from a heading given by its (cos, sin) = (ch, sh): returns
+    (dx, dy, cos, sin of the new heading). No libm call for half-turns up to 0.35 rad."""
+    sd, cd, sinc_d = _half_turn(0.5 * w * t)
+    mx = ch * cd - sh * sd  # direction at mid-heading
+    my = sh * cd + ch * sd
+    length = v * t * sinc_d  # chord length
+    c2 = cd * cd - sd * sd  # rotation by the full turn w t
+    s2 = 2.0 * sd * cd
+    return length * mx, length * my, ch * c2 - sh * s2, sh * c2 + ch * s2
+
+
+@njit(cache=True)
+def _unicycle_batch(x, y, heading, v, w, dt):
+    for i in range(x.shape[0]):
+        dx, dy, _c, _s = arc_step(v[i], w[i], dt, np.cos(heading[i]), np.sin(heading[i]))
+        x[i] += dx
+        y[i] += dy
+        heading[i] += w[i] * dt
+
+
+def unicycle_step(x_m, y_m, heading_rad, v_mps, omega_radps, dt_s: float):
+    """New (x, y, heading) arrays after ``dt_s`` at constant (v, omega): the exact arc, no
+    limits, no walls. All inputs (n,) (scalars broadcast); heading is not wrapped."""
+    x, y, h, v, w = (np.array(a, np.float64, ndmin=1) for a in (x_m, y_m, heading_rad, v_mps, omega_radps))
+    x, y, h, v, w = (np.ascontiguousarray(a) for a in np.broadcast_arrays(x, y, h, v, w))
+    dt = _check_dt(dt_s)
+    _unicycle_batch(x, y, h, v, w, dt)
+    return x, y, h
+
+
+# -- closed-form contact along an arc ------------------------------------------------------
+@njit(cache=True, inline="always")
+def _sigma_to_time(sigma, kappa, v):
+    """Time at which the path reaches local parameter sigma = (2 / kappa) tan(kappa s / 2)."""
+    z = 0.5 * kappa * sigma
+    if abs(z) < 1e-8:
+        s = sigma
+    else:
+        s = sigma * np.arctan(z) / z
+    return s / v
+
+
+@njit(cache=True, inline="always")
+def _quad_roots(a, b, c):
+    """(count, r1, r2) real roots of a x^2 + b x + c = 0, cancellation-free; a may be 0."""
+    if a == 0.0:
+        if b == 0.0:
+            return 0, 0.0, 0.0
+        return 1, -c / b, 0.0
+    d = b * b - 4.0 * a * c
+    if d < 0.0:
+        return 0, 0.0, 0.0
+    sq = np.sqrt(d)
+    q = -0.5 * (b + sq) if b >= 0.0 else -0.5 * (b - sq)
+    if q == 0.0:
+        return 1, 0.0, 0.0
+    return 2, q / a, c / q
+
+
+@njit(cache=True, inline="always")
+def _circle_first(px, py, ch, sh, kappa, v, t_max, cx, cy, rho):
+    """First time in [0, t_max] the arc from (px, py) crosses the circle (cx, cy, rho); inf.
+
+    In the robot frame (q = circle center) the crossing condition
+    |P(s) - q|^2 = rho^2 becomes (1 - kappa q_y + kappa^2 c / 4) sigma^2 - 2 q_x sigma + c = 0,
+    c = |q|^2 - rho^2 (computed as (|q| - rho)(|q| + rho), accurate near contact).
+    """
+    dx = cx - px
+    dy = cy - py
+    qx = ch * dx + sh * dy
+    qy = -sh * dx + ch * dy
+    dist = np.sqrt(dx * dx + dy * dy)
+    c = (dist - rho) * (dist + rho)
+    a = 1.0 - kappa * qy + 0.25 * kappa * kappa * c
+    n, r1, r2 = _quad_roots(a, -2.0 * qx, c)
+    best = np.inf
+    if n >= 1:
+        t = _sigma_to_time(r1, kappa, v)
+        if 0.0 <= t <= t_max:
+            best = t
+    if n == 2:
+        t = _sigma_to_time(r2, kappa, v)
+        if 0.0 <= t <= t_max and t < best:
+            best = t
+    return best
+
+
+@njit(cache=True, inline="always")
+def _line_first(px, py, ch, sh, kappa, v, t_max, ax, ay, tx, ty, length, offset):
+    """First time in [0, t_max] the arc crosses the line n.(p - A) = offset (n = (-ty, tx))
+    at a point whose projection on the segment lies in [0, length]; inf if none.
+
+    In the robot frame the line m.P = k becomes
+    (m_y kappa / 2 - k kappa^2 / 4) sigma^2 + m_x sigma - k = 0.
+    """
+    nx = -ty
+    ny = tx
+    mx = ch * nx + sh * ny
+    my = -sh * nx + ch * ny
+    wx = px - ax
+    wy = py - ay
+    k = offset - (nx * wx + ny * wy)
+    n, r1, r2 = _quad_roots(0.5 * my * kappa - 0.25 * k * kappa * kappa, mx, -k)
+    best = np.inf
+    u0 = tx * wx + ty * wy
+    ux = ch * tx + sh * ty  # segment direction in the robot frame
+    uy = -sh * tx + ch * ty
+    for j in range(n):
+        sig = r1 if j == 0 else r2
+        t = _sigma_to_time(sig, kappa, v)
+        if 0.0 <= t <= t_max and t < best:
+            tau = 0.5 * kappa * sig
+            den = 1.0 + tau * tau
+            u = u0 + (sig * ux + tau * sig * uy) / den
+            if 0.0 <= u <= length:
+                best = t
+    return best
+
+
+@njit(cache=True, inline="always")
+def _segment_first(px, py, ch, sh, kappa, v, t_max, ax, ay, bx, by, rho):
+    """First time the arc enters the capsule of radius rho around segment AB: its two end
+    discs and the two long sides (the short ends lie inside the end discs)."""
+    ex = bx - ax
+    ey = by - ay
+    length = np.sqrt(ex * ex + ey * ey)
+    tx = ex / length
+    ty = ey / length
+    t = _circle_first(px, py, ch, sh, kappa, v, t_max, ax, ay, rho)
+    t = min(t, _circle_first(px, py, ch, sh, kappa, v, t_max, bx, by, rho))
+    t = min(t, _line_first(px, py, ch, sh, kappa, v, t_max, ax, ay, tx, ty, length, rho))
+    t = min(t, _line_first(px, py, ch, sh, kappa, v, t_max, ax, ay, tx, ty, length, -rho))
+    return t
+
+
+@njit(cache=True)
+def sweep(px, py, heading, v, w, t_max, radius, circles, segments):
+    """(t_stop, hit): how long the disc may drive the arc (v, w) from (px, py, heading).
+
+    ``hit`` is True when the disc would come within CONTACT_GAP_M of a wall before
+    ``t_max``; then ``t_stop`` is when its gap to that wall first reaches 2 CONTACT_GAP_M
+    (0 if it already is closer). Requires |w| t_max <= pi / 2 and a start gap of at
+    least CONTACT_GAP_M (the kernels keep both invariants)."""
+    travel = abs(v) * t_max
+    if travel <= MIN_TRAVEL_M:
+        return t_max, False
+    ch = np.cos(heading)
+    sh = np.sin(heading)
+    kappa = w / v
+    reach = travel + 2.0 * CONTACT_GAP_M
+    best = np.inf
+    kind = -1
+    idx = -1
+    for k in range(circles.shape[0]):
+        cx = circles[k, 0]
+        cy = circles[k, 1]
+        rc = circles[k, 2]
+        dist = np.sqrt((px - cx) * (px - cx) + (py - cy) * (py - cy))
+        inside = dist < rc
+        gap = (rc - dist if inside else dist - rc) - radius
+        if gap > reach or gap <= 0.0:
+            continue  # cannot get there within this arc (or already overlapping: invalid)
+        # Contact level: CONTACT_GAP_M, or half the gap if a rounding miss left it closer,
+        # so the start is always strictly outside the level being crossed.
+        lvl = min(CONTACT_GAP_M, 0.5 * gap)
+        rho = rc - radius - lvl if inside else rc + radius + lvl
+        t = _circle_first(px, py, ch, sh, kappa, v, t_max, cx, cy, rho)
+        if t < best:
+            best = t
+            kind = 0
+            idx = k
+    for k in range(segments.shape[0]):
+        ax = segments[k, 0]
+        ay = segments[k, 1]
+        bx = segments[k, 2]
+        by = segments[k, 3]
+        gap = segment_distance(px, py, ax, ay, bx, by) - radius
+        if gap > reach or gap <= 0.0:
+            continue
+        lvl = min(CONTACT_GAP_M, 0.5 * gap)
+        t = _segment_first(px, py, ch, sh, kappa, v, t_max, ax, ay, bx, by, radius + lvl)
+        if t < best:
+            best = t
+            kind = 1
+            idx = k
+    if not best <= t_max:
+        return t_max, False
+    # Where to stop: the first time the gap to the same wall reaches 2 CONTACT_GAP_M.
+    t_stop = 0.0
+    if kind == 0:
+        cx = circles[idx, 0]
+        cy = circles[idx, 1]
+        rc = circles[idx, 2]
+        dist = np.sqrt((px - cx) * (px - cx) + (py - cy) * (py - cy))
+        inside = dist < rc
+        gap = (rc - dist if inside else dist - rc) - radius
+        if gap >= 2.0 * CONTACT_GAP_M:
+            rho = rc - radius - 2.0 * CONTACT_GAP_M if inside else rc + radius + 2.0 * CONTACT_GAP_M
+            t_stop = _circle_first(px, py, ch, sh, kappa, v, t_max, cx, cy, rho)
+    else:
+        ax = segments[idx, 0]
+        ay = segments[idx, 1]
+        bx = segments[idx, 2]
+        by = segments[idx, 3]
+        gap = segment_distance(px, py, ax, ay, bx, by) - radius
+        if gap >= 2.0 * CONTACT_GAP_M:
+            t_stop = _segment_first(px, py, ch, sh, kappa, v, t_max, ax, ay, bx, by,
+                                    radius + 2.0 * CONTACT_GAP_M)
+    if not t_stop <= best:  # a rounding miss (or inf): staying put is always safe
+        t_stop = 0.0
+    return t_stop, True
+
+
+# -- driving under limits ----------------------------------------------------------------
+@njit(cache=True, inline="always")
+def _ramp_step(rate):
+    """Longest sub-step whose arc error rate * h^3 / 12 stays within RAMP_TOLERANCE_M."""
+    if rate <= 0.0:
+        return np.inf
+    return np.cbrt(12.0 * RAMP_TOLERANCE_M / rate)
+
+
+@njit(cache=True, inline="always")
+def _toward(v0, target, accel, h):
+    """Velocity after ``h`` seconds ramping from v0 toward target at ``accel`` (inf: jump)."""
+    if accel == np.inf:
+        return target
+    step = accel * h
+    if abs(target - v0) <= step:
+        return target
+    return v0 + step if target > v0 else v0 - step
+
+
+@njit(cache=True, inline="always")
+def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles, segments,
+          gap_lb):
+    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd).
+
+    Pose (x, y, th), (ch, sh) = (cos th, sin th) and body velocity (v, w) are scalars, and
+    so are the limits: |v| <= vmax, |w| <= wmax, accelerations av, aw (inf: instant), disc
+    radius. The (cos, sin) pair is carried by exact rotations (no libm call per piece);
+    callers keep it with the heading. ``gap_lb`` is a lower bound on the robot's current gap to the
+    walls (metres; inf for an empty arena): while the path so far is shorter than it, no
+    contact test is needed. Returns (x, y, th, v, w, contact, gap_lb); th is not wrapped.
+    """
+    vc = min(max(v_cmd, -vmax), vmax)
+    wc = min(max(w_cmd, -wmax), wmax)
+    contact = False
+    t_left = duration
+    v_bound = max(abs(v), abs(vc))
+    w_bound = max(abs(w), abs(wc))
+    h_both = -1.0  # sub-step lengths for the ramp kinds, computed when first needed
+    h_turn = -1.0
+    h_line = -1.0
+    while t_left > 0.0:
+        v0 = v
+        w0 = w
+        tv = abs(vc - v0) / av
+        tw = abs(wc - w0) / aw
+        if tv == 0.0:
+            v0 = vc  # reached, or an instant change (infinite acceleration)
+        if tw == 0.0:
+            w0 = wc
+        h = t_left
+        if tv > 0.0 or tw > 0.0:
+            # Sub-step error of a mean-velocity arc: (|v| alpha + a |omega|) h^3 / 12, with
+            # |v| <= v_bound and |omega| <= w_bound for the whole call (ramps are monotonic);
+            # pure rotation (v = 0) and straight ramps (omega = 0) are exact in one piece.
+            if tv > 0.0 and tw > 0.0:
+                if h_both < 0.0:
+                    h_both = _ramp_step(v_bound * aw + w_bound * av)
+                h = min(h, tv, tw, h_both)
+            elif tw > 0.0:
+                if h_turn < 0.0:
+                    h_turn = _ramp_step(v_bound * aw)
+                h = min(h, tw, h_turn)
+            else:
+                if h_line < 0.0:
+                    h_line = _ramp_step(w_bound * av)
+                h = min(h, tv, h_line)
+        v1 = _toward(v0, vc, av, h)
+        w1 = _toward(w0, wc, aw, h)
+        vm = 0.5 * (v0 + v1)
+        wm = 0.5 * (w0 + w1)
+        if vm != 0.0 and abs(wm) * h > _HALF_PI:
+            # keep each swept arc under a quarter turn (the contact parametrisation's range)
+            h = _HALF_PI / abs(wm)
+            v1 = _toward(v0, vc, av, h)
+            w1 = _toward(w0, wc, aw, h)
+            vm = 0.5 * (v0 + v1)
+            wm = 0.5 * (w0 + w1)
+        travel = abs(vm) * h
+        dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
+        if travel > MIN_TRAVEL_M:
+            if travel + 2.0 * CONTACT_GAP_M < gap_lb:
+                x += dx
+                y += dy
+                gap_lb -= travel
+            else:
+                t_stop, hit = sweep(x, y, th, vm, wm, h, radius, circles, segments)
+                if hit:
+                    contact = True
+                    v1 = 0.0
+                    if t_stop > 0.0:
+                        dx, dy, _c, _s = arc_step(vm, wm, t_stop, ch, sh)
+                        x += dx
+                        y += dy
+                else:
+                    x += dx
+                    y += dy
+                gap_lb = distance_to_walls(x, y, circles, segments) - radius
+        th += wm * h
+        ch = ch1
+        sh = sh1
+        v = v1
+        w = w1
+        t_left -= h
+    return x, y, th, ch, sh, v, w, contact, gap_lb
+
+
+@njit(cache=True, inline="always")
+def wrap_angle(a):
+    """a wrapped into [-pi, pi)."""
+    if -np.pi <= a < np.pi:
+        return a
+    return (a + np.pi) % _TWO_PI - np.pi
+
+
+@njit(cache=True)
+def _drive_batch(x, y, heading, v, w, v_cmd, w_cmd, dt, limits, circles, segments, contact):
+    for i in range(x.shape[0]):
+        gap = distance_to_walls(x[i], y[i], circles, segments) - limits[4]
+        th = heading[i]
+        xi, yi, th, _c, _s, vi, wi, hit, gap = drive(x[i], y[i], th, np.cos(th), np.sin(th), v[i], w[i],
+                                                     v_cmd[i], w_cmd[i], dt, limits[0], limits[1], limits[2],
+                                                     limits[3], limits[4], circles, segments, gap)
+        x[i] = xi
+        y[i] = yi
+        heading[i] = wrap_angle(th)
+        v[i] = vi
+        w[i] = wi
+        contact[i] = hit
+
+
+def integrate(
+    robot: RobotProfile,
+    x_m,
+    y_m,
+    heading_rad,
+    v_mps,
+    omega_radps,
+    v_cmd_mps,
+    omega_cmd_radps,
+    dt_s: float,
+    arena: Arena | None = None,
+):
+    """Drive a batch for ``dt_s`` toward a command under the robot's limits and walls.
+
+    Args: (n,) arrays (scalars broadcast): pose, current body velocity, command.
+    Returns new arrays (x_m, y_m, heading_rad in [-pi, pi), v_mps, omega_radps, contact bool).
+    The inputs are not modified. ``arena=None``: no walls.
+    """
+    arrays = [np.array(a, np.float64, ndmin=1) for a in
+              (x_m, y_m, heading_rad, v_mps, omega_radps, v_cmd_mps, omega_cmd_radps)]
+    x, y, h, v, w, vc, wc = (np.ascontiguousarray(a) for a in np.broadcast_arrays(*arrays))
+    dt = _check_dt(dt_s)
+    arena = arena if arena is not None else Arena()
+    if arena.n_primitives:
+        arena.check_placement(x, y, robot.radius_m, CONTACT_GAP_M)
+    contact = np.zeros(x.shape[0], np.bool_)
+    _drive_batch(x, y, h, v, w, vc, wc, dt, limits_array(robot), arena.circles, arena.segments, contact)
+    return x, y, h, v, w, contact
+
+
+def _check_dt(dt_s) -> float:
+    try:
+        dt = float(dt_s)
+    except (TypeError, ValueError):
+        raise ConfigError(f"dt_s must be a number of seconds, got {dt_s!r}") from None
+    if not (dt >= 0.0 and math.isfinite(dt)):
+        raise ConfigError(f"dt_s must be finite and >= 0, got {dt_s!r}")
+    return dt
+
+
+__all__ = [
+    "CONTACT_GAP_M",
+    "RAMP_TOLERANCE_M",
+    "arc_displacement",
+    "arc_step",
+    "drive",
+    "integrate",
+    "limits_array",
+    "sweep",
+    "unicycle_step",
+    "wrap_angle",
+]

@@ -1,0 +1,553 @@
+"""Motor maps: from the brain's left/right muscle sums (L, R) to robot motion, as data.
+
+Two maps, each a TOML file in ``body/data`` (``motor_<name>.toml``):
+
+``busbice`` -- Busbice's (2014) timed motor programs, exactly as his GoPiGo program runs them
+(see ``shared/reference/busbice2014/README.md``). After each brain tick, with speed
+``|L| + |R|`` clamped to [75, 150] GoPiGo speed units, the first condition that holds acts:
+
+    1. L == 0 and R == 0:  stop
+    2. R <= 0 and L < 0:   speed 150; ratio R/L <= 0.6: rotate left 0.8 s, ratio >= 2: rotate
+                           right 0.8 s; then backward 0.5 s
+    3. R <= 0 and L >= 0:  rotate right 0.8 s
+    4. R >= 0 and L <= 0:  rotate left 0.8 s
+    5. R >= 0 and L > 0:   ratio R/L <= 0.6: rotate left 0.8 s, >= 2: rotate right 0.8 s;
+                           then forward 0.5 s
+    (none: NaN input) stop
+
+then, after a food tick, a 0.5 s pause. The brain does not tick while a program runs
+(``busy``). GoPiGo motors keep running the last command until the next one, so by default
+(``motors_latch = true``) the pause and any idle time until the next brain tick continue the
+last motion; ``motors_latch = false`` stops the motors when a timed segment ends.
+
+Speed units map onto the bound robot's specs, with no tuning (derivation in docs/body.md):
+a wheel at ``u`` units runs at ``u / 255 * max_linear_mps`` (the GoPiGo's ``set_speed`` is a
+PWM duty cycle out of 255, so ``u / 255`` is the fraction of full wheel speed); forward and
+backward drive at that wheel speed; rotating in place turns both wheels at it in opposite
+directions, ``omega = 2 v_wheel / wheel_separation_m``, clipped to ``max_angular_radps``.
+
+``differential`` -- a continuous map, never busy: each muscle sum drives one wheel,
+``v_wheel = clip(sum / full_scale_units * max_linear_mps, +-max_linear_mps)``; with the
+default ``wiring = "crossed"`` the left sum drives the right wheel (so the side whose muscles
+pull harder is the side the robot turns to, as in Busbice's table); ``"direct"`` drives the
+same-side wheel. Then ``v = (v_left_wheel + v_right_wheel) / 2`` and
+``omega = clip((v_right_wheel - v_left_wheel) / wheel_separation_m, +-max_angular_radps)``.
+
+Actuation noise (``RobotProfile.linear_noise_fraction`` / ``angular_noise_fraction``) is
+drawn once per motor command: each motion segment of a program, each differential command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from worminator.body.config import Table, bundled_names, dumps_toml, load_config, parse_toml
+from worminator.body.robots import RobotProfile
+from worminator.errors import ConfigError
+
+#: segment kinds (``MotorExecutor.seg_kind`` values).
+STOP, ROTATE_LEFT, ROTATE_RIGHT, FORWARD, BACKWARD, PAUSE = range(6)
+SEGMENT_KINDS = ("stop", "rotate_left", "rotate_right", "forward", "backward", "pause")
+#: the most segments one program holds (rotate, translate, pause).
+MAX_SEGMENTS = 3
+#: a segment with at most this much time left (s) is finished (absorbs float sums of dt).
+DONE_S = 1e-12
+
+KIND_BUSBICE = 0
+KIND_DIFFERENTIAL = 1
+
+
+@dataclass(frozen=True)
+class BusbiceMotorMap:
+    """Busbice's timed motor programs (module docstring). Speeds in GoPiGo units."""
+
+    name: str = "busbice"
+    speed_min_units: float = 75.0
+    speed_max_units: float = 150.0
+    backward_speed_units: float = 150.0
+    full_scale_units: float = 255.0
+    ratio_left_max: float = 0.6
+    ratio_right_min: float = 2.0
+    rotate_s: float = 0.8
+    translate_s: float = 0.5
+    pause_s: float = 0.5
+    pause_after: str = "food"
+    motors_latch: bool = True
+    description: str = ""
+
+    kind = "busbice"
+
+    def __post_init__(self) -> None:
+        w = f"motor map {self.name!r}"
+        for key in ("speed_min_units", "speed_max_units", "backward_speed_units", "full_scale_units",
+                    "ratio_left_max", "ratio_right_min", "rotate_s", "translate_s", "pause_s"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+                raise ConfigError(f"{w}: {key} must be a finite number >= 0, got {v!r}")
+            object.__setattr__(self, key, float(v))
+        if not self.full_scale_units > 0:
+            raise ConfigError(f"{w}: full_scale_units must be > 0")
+        if self.speed_min_units > self.speed_max_units:
+            raise ConfigError(f"{w}: speed_min_units {self.speed_min_units} > speed_max_units {self.speed_max_units}")
+
+    def wheel_mps(self, units: float, robot: RobotProfile) -> float:
+        """Wheel speed (m/s) of ``units`` GoPiGo speed units on ``robot``."""
+        return units / self.full_scale_units * robot.max_linear_mps
+
+    def rotate_radps(self, units: float, robot: RobotProfile) -> float:
+        """Rotate-in-place rate (rad/s) at ``units``: both wheels opposite at that speed."""
+        return min(2.0 * self.wheel_mps(units, robot) / robot.wheel_separation_m, robot.max_angular_radps)
+
+    def derived(self, robot: RobotProfile) -> dict[str, float]:
+        """The constants this map drives ``robot`` with (what docs/body.md tabulates)."""
+        lo, hi, back = self.speed_min_units, self.speed_max_units, self.backward_speed_units
+        return {
+            "wheel_mps_at_min": self.wheel_mps(lo, robot),
+            "wheel_mps_at_max": self.wheel_mps(hi, robot),
+            "wheel_mps_backward": self.wheel_mps(back, robot),
+            "rotate_radps_at_min": self.rotate_radps(lo, robot),
+            "rotate_radps_at_max": self.rotate_radps(hi, robot),
+            "rotate_rad_at_max": self.rotate_radps(hi, robot) * self.rotate_s,
+            "forward_m_at_max": self.wheel_mps(hi, robot) * self.translate_s,
+        }
+
+    def params(self, robot: RobotProfile) -> np.ndarray:
+        return np.array([self.speed_min_units, self.speed_max_units, self.backward_speed_units,
+                         self.full_scale_units, self.ratio_left_max, self.ratio_right_min, self.rotate_s,
+                         self.translate_s, self.pause_s, 1.0 if self.motors_latch else 0.0,
+                         robot.max_linear_mps, robot.wheel_separation_m, robot.max_angular_radps], np.float64)
+
+    def executor(self, robot: RobotProfile, n_robots: int = 1) -> MotorExecutor:
+        return MotorExecutor(self, robot, n_robots)
+
+    def to_dict(self) -> dict:
+        return {
+            "kind": "busbice", "name": self.name, "description": self.description,
+            "speed_min_units": self.speed_min_units, "speed_max_units": self.speed_max_units,
+            "backward_speed_units": self.backward_speed_units, "full_scale_units": self.full_scale_units,
+            "ratio_left_max": self.ratio_left_max, "ratio_right_min": self.ratio_right_min,
+            "rotate_s": self.rotate_s, "translate_s": self.translate_s,
+            "pause_s": self.pause_s, "pause_after": self.pause_after, "motors_latch": self.motors_latch,
+        }
+
+    def to_toml(self) -> str:
+        return dumps_toml(self.to_dict())
+
+
+@dataclass(frozen=True)
+class DifferentialMotorMap:
+    """Continuous wheel-speed map (module docstring); never busy."""
+
+    name: str = "differential"
+    full_scale_units: float = 255.0
+    wiring: str = "crossed"
+    description: str = ""
+
+    kind = "differential"
+
+    def __post_init__(self) -> None:
+        w = f"motor map {self.name!r}"
+        v = self.full_scale_units
+        if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v > 0):
+            raise ConfigError(f"{w}: full_scale_units must be a positive number, got {v!r}")
+        object.__setattr__(self, "full_scale_units", float(v))
+        if self.wiring not in ("crossed", "direct"):
+            raise ConfigError(f"{w}: wiring must be 'crossed' or 'direct', got {self.wiring!r}")
+
+    def command(self, left, right, robot: RobotProfile) -> tuple[np.ndarray, np.ndarray]:
+        """(v_mps, omega_radps) (n,) for muscle sums ``left``, ``right`` (n,), noise-free."""
+        lf = np.asarray(left, np.float64)
+        rt = np.asarray(right, np.float64)
+        gain = robot.max_linear_mps / self.full_scale_units
+        vmax = robot.max_linear_mps
+        a, b = (rt, lf) if self.wiring == "crossed" else (lf, rt)
+        v_lw = np.clip(gain * a, -vmax, vmax)
+        v_rw = np.clip(gain * b, -vmax, vmax)
+        w = np.clip((v_rw - v_lw) / robot.wheel_separation_m, -robot.max_angular_radps, robot.max_angular_radps)
+        return 0.5 * (v_lw + v_rw), w
+
+    def params(self, robot: RobotProfile) -> np.ndarray:
+        return np.array([self.full_scale_units, 1.0 if self.wiring == "crossed" else 0.0, robot.max_linear_mps,
+                         robot.wheel_separation_m, robot.max_angular_radps], np.float64)
+
+    def executor(self, robot: RobotProfile, n_robots: int = 1) -> MotorExecutor:
+        return MotorExecutor(self, robot, n_robots)
+
+    def to_dict(self) -> dict:
+        return {"kind": "differential", "name": self.name, "description": self.description,
+                "full_scale_units": self.full_scale_units, "wiring": self.wiring}
+
+    def to_toml(self) -> str:
+        return dumps_toml(self.to_dict())
+
+
+MotorMap = BusbiceMotorMap | DifferentialMotorMap
+
+
+def motor_map_from_dict(data: dict, where: str = "motor map") -> MotorMap:
+    t = Table(data, where)
+    kind = t.text("kind", choices=("busbice", "differential"))
+    name = t.text("name", kind)
+    description = t.text("description", "")
+    if kind == "busbice":
+        d = BusbiceMotorMap()
+        kwargs = {k: t.number(k, getattr(d, k), minimum=0.0) for k in (
+            "speed_min_units", "speed_max_units", "backward_speed_units", "full_scale_units", "ratio_left_max",
+            "ratio_right_min", "rotate_s", "translate_s", "pause_s")}
+        kwargs["pause_after"] = t.text("pause_after", d.pause_after)
+        kwargs["motors_latch"] = t.flag("motors_latch", d.motors_latch)
+        cls = BusbiceMotorMap
+    else:
+        kwargs = {"full_scale_units": t.number("full_scale_units", 255.0, positive=True),
+                  "wiring": t.text("wiring", "crossed", choices=("crossed", "direct"))}
+        cls = DifferentialMotorMap
+    t.done()
+    try:
+        return cls(name=name, description=description, **kwargs)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
+
+
+def motor_map_from_toml(text: str, where: str = "<motor map toml>") -> MotorMap:
+    return motor_map_from_dict(parse_toml(text, where), where)
+
+
+def load_motor_map(name_or_path: str | Path = "busbice") -> MotorMap:
+    """A motor map by bundled name (``busbice``, ``differential``) or from a TOML file."""
+    data, where = load_config("motor", name_or_path)
+    return motor_map_from_dict(data, where)
+
+
+def motor_map_names() -> tuple[str, ...]:
+    return bundled_names("motor")
+
+
+# -- the batched executor -----------------------------------------------------------------
+#: layout of MotorExecutor.prog columns: then per segment slot k (0..MAX_SEGMENTS-1) the
+#: columns SEG0 + 4k + (0: kind, 1: v_mps, 2: omega_radps, 3: seconds left).
+P_NSEG, P_IDX, P_IDLE_V, P_IDLE_W, P_BRANCH, SEG0 = range(6)
+PROG_COLUMNS = SEG0 + 4 * MAX_SEGMENTS
+
+
+class MotorExecutor:
+    """Per-robot motor programs for a batch, bound to one robot profile.
+
+    All state lives in one array, ``prog``: (n_robots, PROG_COLUMNS) float64 (a single
+    array keeps the per-robot kernels fast); the properties below are views of it.
+    Segments are timed: a program's zero-length stop only sets the command.
+    """
+
+    def __init__(self, motor_map: MotorMap, robot: RobotProfile, n_robots: int = 1) -> None:
+        if not isinstance(motor_map, BusbiceMotorMap | DifferentialMotorMap):
+            raise ConfigError(f"not a motor map: {motor_map!r}")
+        if isinstance(n_robots, bool) or not isinstance(n_robots, int | np.integer) or n_robots < 1:
+            raise ConfigError(f"n_robots must be a positive integer, got {n_robots!r}")
+        self.motor_map = motor_map
+        self.robot = robot
+        self.n_robots = int(n_robots)
+        self.kind = KIND_BUSBICE if isinstance(motor_map, BusbiceMotorMap) else KIND_DIFFERENTIAL
+        self.params = motor_map.params(robot)
+        self.prog = np.zeros((self.n_robots, PROG_COLUMNS))
+        self._no_z = np.zeros((0, 2 * MAX_SEGMENTS))
+        self.reset()
+
+    def reset(self) -> None:
+        """No program, motors stopped."""
+        self.prog[:] = 0.0
+        self.prog[:, P_BRANCH] = -1.0
+
+    @property
+    def busy(self) -> np.ndarray:
+        """(n_robots,) bool: a timed program is still running (its brain must not tick)."""
+        return self.prog[:, P_IDX] < self.prog[:, P_NSEG]
+
+    @property
+    def branch(self) -> np.ndarray:
+        """(n_robots,) int: the row of Busbice's table the last program came from (1..5;
+        0: stop on NaN input; -1: no program yet or the differential map)."""
+        return self.prog[:, P_BRANCH].astype(np.int64)
+
+    @property
+    def command(self) -> tuple[np.ndarray, np.ndarray]:
+        """(v_mps, omega_radps) (n_robots,) commanded now: the running segment's, or the
+        idle command (the latched last one, or stop) once the program is done."""
+        n = self.n_robots
+        idx = self.prog[:, P_IDX].astype(np.int64)
+        running = self.busy
+        col = SEG0 + 4 * np.minimum(idx, MAX_SEGMENTS - 1)
+        rows = np.arange(n)
+        v = np.where(running, self.prog[rows, col + 1], self.prog[:, P_IDLE_V])
+        w = np.where(running, self.prog[rows, col + 2], self.prog[:, P_IDLE_W])
+        return v, w
+
+    def start(self, left, right, food_tick=None, mask=None, rng: np.random.Generator | None = None) -> None:
+        """Begin a program for each robot in ``mask`` (default: all) from its muscle sums.
+
+        left, right: (n_robots,) numbers (ints or floats). food_tick: (n_robots,) bool,
+        robots whose tick was a food tick (a pause follows; default none). rng: draws the
+        actuation noise (None: noise-free commands). A robot's running program is replaced.
+        """
+        n = self.n_robots
+        lf = _vec(left, n, "left")
+        rt = _vec(right, n, "right")
+        food = _mask(food_tick, n, "food_tick", False)
+        m = _mask(mask, n, "mask", True)
+        z = self._no_z if rng is None else rng.standard_normal((n, 2 * MAX_SEGMENTS))
+        start_kernel(self.kind, self.params, self.robot.linear_noise_fraction, self.robot.angular_noise_fraction,
+                     lf, rt, food, m, z, self.prog)
+
+    def step(self, dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance every program by ``dt_s``; returns the commanded (v_mps, omega_radps)
+        (n_robots,), each averaged over the tick (exact within a segment; where a segment
+        ends inside the tick the mean keeps the tick's distance and turn, not the path
+        shape: :class:`worminator.body.world.World` drives each segment exactly)."""
+        dt = float(dt_s)
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ConfigError(f"dt_s must be a positive number of seconds, got {dt_s!r}")
+        v = np.empty(self.n_robots)
+        w = np.empty(self.n_robots)
+        mean_kernel(dt, self.prog, v, w)
+        return v, w
+
+    def program(self, i: int) -> list[tuple[str, float, float, float]]:
+        """Robot ``i``'s remaining segments: (kind, v_mps, omega_radps, seconds left)."""
+        row = self.prog[int(i)]
+        out = []
+        for k in range(int(row[P_IDX]), int(row[P_NSEG])):
+            c = SEG0 + 4 * k
+            out.append((SEGMENT_KINDS[int(row[c])], float(row[c + 1]), float(row[c + 2]), float(row[c + 3])))
+        return out
+
+
+def _vec(a, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(a, np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    arr = np.ascontiguousarray(arr.reshape(-1))
+    if arr.shape[0] != n:
+        raise ConfigError(f"{what} must have shape ({n},), got {np.shape(a)}")
+    return arr
+
+
+def _mask(a, n: int, what: str, default: bool) -> np.ndarray:
+    if a is None:
+        return np.full(n, default, np.bool_)
+    arr = np.asarray(a)
+    if arr.ndim == 0:
+        return np.full(n, bool(arr), np.bool_)
+    if arr.shape != (n,):
+        raise ConfigError(f"{what} must have shape ({n},), got {arr.shape}")
+    return np.ascontiguousarray(arr, np.bool_)
+
+
+# -- kernels ------------------------------------------------------------------------------
+# Hot helpers take and return scalars; the per-robot loops own every array access (numba
+# optimises helpers that take arrays much worse once they hold loops or calls).
+@njit(cache=True, inline="always")
+def busbice_segments(left, right, p):
+    """Busbice's table for one tick's muscle sums: (branch, ka, va, wa, da, kb, vb, wb, db),
+    up to two segments (kind, v_mps, omega_radps, seconds); kind -1 marks an absent one.
+    ``p``: BusbiceMotorMap.params(robot)."""
+    speed = min(max(abs(left) + abs(right), p[0]), p[1])
+    scale = p[10] / p[3]  # m/s of wheel speed per speed unit
+    sep = p[11]
+    wmax = p[12]
+    rot_s = p[6]
+    move_s = p[7]
+    ka = -1
+    va = 0.0
+    wa = 0.0
+    da = 0.0
+    kb = -1
+    vb = 0.0
+    wb = 0.0
+    db = 0.0
+    if left == 0 and right == 0:
+        branch = 1
+        ka = STOP
+    elif right <= 0 and left < 0:
+        branch = 2
+        vw = p[2] * scale
+        wr = min(2.0 * vw / sep, wmax)
+        ratio = right / left
+        if ratio <= p[4]:
+            ka, wa, da = ROTATE_LEFT, wr, rot_s
+        elif ratio >= p[5]:
+            ka, wa, da = ROTATE_RIGHT, -wr, rot_s
+        kb, vb, db = BACKWARD, -vw, move_s
+    elif right <= 0 and left >= 0:
+        branch = 3
+        ka, wa, da = ROTATE_RIGHT, -min(2.0 * speed * scale / sep, wmax), rot_s
+    elif right >= 0 and left <= 0:
+        branch = 4
+        ka, wa, da = ROTATE_LEFT, min(2.0 * speed * scale / sep, wmax), rot_s
+    elif right >= 0 and left > 0:
+        branch = 5
+        vw = speed * scale
+        wr = min(2.0 * vw / sep, wmax)
+        ratio = right / left
+        if ratio <= p[4]:
+            ka, wa, da = ROTATE_LEFT, wr, rot_s
+        elif ratio >= p[5]:
+            ka, wa, da = ROTATE_RIGHT, -wr, rot_s
+        kb, vb, db = FORWARD, vw, move_s
+    else:
+        branch = 0  # only NaN gets here: the original program's final else (stop)
+        ka = STOP
+    return branch, ka, va, wa, da, kb, vb, wb, db
+
+
+@njit(cache=True, inline="always")
+def differential_command(left, right, p):
+    """(v_mps, omega_radps) of the differential map; ``p``: DifferentialMotorMap.params."""
+    gain = p[2] / p[0]
+    vmax = p[2]
+    a = right if p[1] != 0.0 else left  # what drives the left wheel
+    b = left if p[1] != 0.0 else right
+    vl = min(max(gain * a, -vmax), vmax)
+    vr = min(max(gain * b, -vmax), vmax)
+    v = 0.5 * (vl + vr)
+    w = min(max((vr - vl) / p[3], -p[4]), p[4])
+    if v != v or w != w:  # NaN muscle sums: stop
+        return 0.0, 0.0
+    return v, w
+
+
+@njit(cache=True, inline="always")
+def write_program(i, prog, branch, ka, va, wa, da, kb, vb, wb, db, food, p):
+    """Store robot i's program in ``prog``: the timed segments (a zero-length stop only
+    sets the command), then the pause after a food tick. Motors latch (p[9] != 0): the
+    pause and the idle time after the program continue the last command; otherwise they
+    are stops."""
+    n = 0
+    last_v = 0.0
+    last_w = 0.0
+    if ka >= 0:
+        last_v = va
+        last_w = wa
+        if da > DONE_S:
+            c = SEG0 + 4 * n
+            prog[i, c] = ka
+            prog[i, c + 1] = va
+            prog[i, c + 2] = wa
+            prog[i, c + 3] = da
+            n += 1
+    if kb >= 0:
+        last_v = vb
+        last_w = wb
+        if db > DONE_S:
+            c = SEG0 + 4 * n
+            prog[i, c] = kb
+            prog[i, c + 1] = vb
+            prog[i, c + 2] = wb
+            prog[i, c + 3] = db
+            n += 1
+    if p[9] == 0.0:
+        last_v = 0.0
+        last_w = 0.0
+    if food and p[8] > DONE_S:
+        c = SEG0 + 4 * n
+        prog[i, c] = PAUSE
+        prog[i, c + 1] = last_v
+        prog[i, c + 2] = last_w
+        prog[i, c + 3] = p[8]
+        n += 1
+    prog[i, P_NSEG] = n
+    prog[i, P_IDX] = 0
+    prog[i, P_IDLE_V] = last_v
+    prog[i, P_IDLE_W] = last_w
+    prog[i, P_BRANCH] = branch
+
+
+@njit(cache=True, inline="always")
+def set_command(i, prog, v, w):
+    """A continuous command (the differential map): no timed segments, never busy."""
+    prog[i, P_NSEG] = 0
+    prog[i, P_IDX] = 0
+    prog[i, P_IDLE_V] = v
+    prog[i, P_IDLE_W] = w
+    prog[i, P_BRANCH] = -1
+
+
+@njit(cache=True, inline="always")
+def next_piece(i, prog, t_left):
+    """(v, w, seconds) of robot i's next constant-command piece within ``t_left``,
+    consumed from its program (the idle command once the program is done)."""
+    k = int(prog[i, P_IDX])
+    if k >= prog[i, P_NSEG]:
+        return prog[i, P_IDLE_V], prog[i, P_IDLE_W], t_left
+    c = SEG0 + 4 * k
+    d = min(prog[i, c + 3], t_left)
+    left = prog[i, c + 3] - d
+    if left <= DONE_S:
+        left = 0.0
+        prog[i, P_IDX] = k + 1
+    prog[i, c + 3] = left
+    return prog[i, c + 1], prog[i, c + 2], d
+
+
+@njit(cache=True)
+def start_kernel(kind, p, fv, fw, left, right, food, mask, z, prog):
+    """Start a program for every robot in ``mask``; actuation noise from z (n, 2
+    MAX_SEGMENTS) standard normals (an empty z: noise-free)."""
+    noisy = z.shape[0] > 0
+    for i in range(left.shape[0]):
+        if not mask[i]:
+            continue
+        if kind == KIND_BUSBICE:
+            b, ka, va, wa, da, kb, vb, wb, db = busbice_segments(left[i], right[i], p)
+            if noisy and ka > STOP:
+                va *= 1.0 + fv * z[i, 0]
+                wa *= 1.0 + fw * z[i, 1]
+            if noisy and kb > STOP:
+                vb *= 1.0 + fv * z[i, 2]
+                wb *= 1.0 + fw * z[i, 3]
+            write_program(i, prog, b, ka, va, wa, da, kb, vb, wb, db, food[i], p)
+        else:
+            v, w = differential_command(left[i], right[i], p)
+            if noisy:
+                v *= 1.0 + fv * z[i, 0]
+                w *= 1.0 + fw * z[i, 1]
+            set_command(i, prog, v, w)
+
+
+@njit(cache=True)
+def mean_kernel(dt, prog, v_out, w_out):
+    """Advance every program by dt; v_out, w_out = the tick's time-mean command."""
+    for i in range(v_out.shape[0]):
+        t_left = dt
+        sv = 0.0
+        sw = 0.0
+        while t_left > 0.0:
+            v, w, d = next_piece(i, prog, t_left)
+            sv += v * d
+            sw += w * d
+            t_left -= d
+        v_out[i] = sv / dt
+        w_out[i] = sw / dt
+
+
+__all__ = [
+    "PROG_COLUMNS",
+    "BACKWARD",
+    "FORWARD",
+    "MAX_SEGMENTS",
+    "PAUSE",
+    "ROTATE_LEFT",
+    "ROTATE_RIGHT",
+    "SEGMENT_KINDS",
+    "STOP",
+    "BusbiceMotorMap",
+    "DifferentialMotorMap",
+    "MotorExecutor",
+    "MotorMap",
+    "load_motor_map",
+    "motor_map_from_dict",
+    "motor_map_from_toml",
+    "motor_map_names",
+]

@@ -1,0 +1,351 @@
+"""The embodied world: a batch of robots in one arena, sensing and moving in fused kernels.
+
+A :class:`World` holds ``n_robots`` independent robots of one profile in one arena (robots
+do not see or collide with each other: each is its own experiment, as in the paper's ten
+separate Gazebo runs). Per closed-loop tick the runner calls two methods, each a single
+numba kernel over the whole batch:
+
+    outcome = world.sense(mask=~world.busy)     # (n,) sensor-map outcome per robot
+    ticked = ~world.busy                        # brains that tick this tick
+    ... the brain ticks those robots, firing world.sensor_map.outcome_neurons[outcome] ...
+    world.act(left, right, ticked, dt_s)        # motor programs + exact physics
+
+``sense`` casts only the beams the sensor map reads (the frontal 61 of the LDS-01's 360)
+and skips robots farther from every wall than a reading could fire at (``cull_m``).
+``act`` starts the motor program of every robot whose brain ticked, then drives each robot
+through its program's constant-command pieces with :func:`worminator.body.kinematics.drive`
+(exact arcs, acceleration ramps, exact wall contact).
+
+Randomness: range noise (the scanner's) and actuation noise (the robot profile's) come from
+one stream per robot seeded from ``(seed, robot index)`` (:mod:`worminator.body.streams`),
+so a robot's rollout does not depend on the batch it runs in.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+
+from worminator.body.arena import Arena, distance_to_walls, load_arena, ray_distance
+from worminator.body.kinematics import CONTACT_GAP_M, drive, limits_array, wrap_angle
+from worminator.body.motor_map import (
+    KIND_BUSBICE,
+    STOP,
+    BusbiceMotorMap,
+    DifferentialMotorMap,
+    MotorExecutor,
+    MotorMap,
+    busbice_segments,
+    differential_command,
+    load_motor_map,
+    next_piece,
+    set_command,
+    write_program,
+)
+from worminator.body.robots import RobotProfile, load_robot
+from worminator.body.scanner import ScannerSpec, load_scanner, rep117_reading
+from worminator.body.sensor_map import SensorMap, load_sensor_map
+from worminator.body.streams import make_streams, normal
+from worminator.errors import ConfigError
+
+
+class World:
+    """``n_robots`` robots in an arena with a scanner, a sensor map and a motor map.
+
+    Each component is an object or the name/path of its TOML file. Defaults are the paper's
+    setup: ``arena="paper"`` (ring of 9.5 m), ``robot="turtlebot3_burger"``,
+    ``scanner="lds01"``, ``sensor_map="paper"``, ``motor_map="busbice"``.
+
+    State (read them, do not rebind them): ``x_m``, ``y_m``, ``heading_rad`` in [-pi, pi),
+    ``v_mps``, ``omega_radps`` (actual body velocity), ``contact`` (a wall stopped the robot
+    during the last ``act``), ``outcome`` (last sensed outcome; -1 where not sensed):
+    all (n_robots,). ``time_s``: simulated seconds so far. ``motor``: the MotorExecutor.
+    """
+
+    def __init__(
+        self,
+        n_robots: int = 1,
+        *,
+        arena: Arena | str | Path = "paper",
+        robot: RobotProfile | str | Path = "turtlebot3_burger",
+        scanner: ScannerSpec | str | Path = "lds01",
+        sensor_map: SensorMap | str | Path = "paper",
+        motor_map: MotorMap | str | Path = "busbice",
+        seed=0,
+        x_m=None,
+        y_m=None,
+        heading_rad=None,
+    ) -> None:
+        if isinstance(n_robots, bool) or not isinstance(n_robots, int | np.integer) or n_robots < 1:
+            raise ConfigError(f"n_robots must be a positive integer, got {n_robots!r}")
+        self.n_robots = int(n_robots)
+        self.arena = arena if isinstance(arena, Arena) else load_arena(arena)
+        self.robot = robot if isinstance(robot, RobotProfile) else load_robot(robot)
+        self.scanner = scanner if isinstance(scanner, ScannerSpec) else load_scanner(scanner)
+        self.sensor_map = sensor_map if isinstance(sensor_map, SensorMap) else load_sensor_map(sensor_map)
+        self.motor_map = (motor_map if isinstance(motor_map, BusbiceMotorMap | DifferentialMotorMap)
+                          else load_motor_map(motor_map))
+        self.motor = MotorExecutor(self.motor_map, self.robot, self.n_robots)
+        if isinstance(self.motor_map, BusbiceMotorMap):
+            try:
+                self.pause_outcome = self.sensor_map.outcome_index(self.motor_map.pause_after)
+            except ConfigError as exc:
+                raise ConfigError(f"motor map {self.motor_map.name!r} pause_after: {exc}") from None
+        else:
+            self.pause_outcome = -2  # never matches an outcome
+        self._compiled = self.sensor_map.compile(self.scanner)
+        self._limits = limits_array(self.robot)
+        self.seed = seed
+        n = self.n_robots
+        self.x_m = np.zeros(n)
+        self.y_m = np.zeros(n)
+        self.heading_rad = np.zeros(n)
+        # kept with the pose by the kernels: cos/sin of the heading (carried by exact
+        # rotations) and a lower bound on the gap to the walls (saves a distance query per tick)
+        self._cos_h = np.ones(n)
+        self._sin_h = np.zeros(n)
+        self._gap_lb = np.zeros(n)
+        self.v_mps = np.zeros(n)
+        self.omega_radps = np.zeros(n)
+        self.contact = np.zeros(n, np.bool_)
+        self.outcome = np.full(n, -1, np.int64)
+        self._beam_buf = np.empty(self._compiled.beams.shape[0])
+        self._all = np.ones(n, np.bool_)
+        self.reset(x_m, y_m, heading_rad)
+
+    # -- state ----------------------------------------------------------------------------
+    def reset(self, x_m=None, y_m=None, heading_rad=None, seed=None) -> None:
+        """Place the robots (default: the arena's start pose), stop them, clear programs and
+        restart the random streams (from ``seed``, or the seed given at construction)."""
+        x0, y0 = self.arena.start_m
+        self.set_pose(x0 if x_m is None else x_m, y0 if y_m is None else y_m,
+                      self.arena.start_heading_rad if heading_rad is None else heading_rad)
+        n = self.n_robots
+        self.v_mps[:] = 0.0
+        self.omega_radps[:] = 0.0
+        self.contact[:] = False
+        self.outcome[:] = -1
+        self.motor.reset()
+        if seed is not None:
+            self.seed = seed
+        self.streams = make_streams(self.seed, n)
+        self.time_s = 0.0
+
+    def set_pose(self, x_m, y_m, heading_rad, mask=None) -> None:
+        """Move robots (all, or those in ``mask``) to new poses; velocities and programs are
+        kept. Use this (or :meth:`reset`), not assignment to ``x_m`` etc.: the kernels keep
+        derived state with the pose. ConfigError if a robot would overlap a wall."""
+        n = self.n_robots
+        m = np.ones(n, np.bool_) if mask is None else _mask(mask, n)
+        x = np.where(m, _broadcast(x_m, n, "x_m"), self.x_m)
+        y = np.where(m, _broadcast(y_m, n, "y_m"), self.y_m)
+        h = np.where(m, _broadcast(heading_rad, n, "heading_rad"), self.heading_rad)
+        self.arena.check_placement(x, y, self.robot.radius_m, CONTACT_GAP_M)
+        self.x_m[:] = x
+        self.y_m[:] = y
+        self.heading_rad[:] = (h + math.pi) % (2 * math.pi) - math.pi
+        self._cos_h[:] = np.cos(self.heading_rad)
+        self._sin_h[:] = np.sin(self.heading_rad)
+        self._gap_lb[:] = self.arena.clearance(self.x_m, self.y_m, self.robot.radius_m)
+
+    @property
+    def busy(self) -> np.ndarray:
+        """(n_robots,) bool: still running a motor program (its brain must not tick)."""
+        return self.motor.busy
+
+    @property
+    def outcome_names(self) -> tuple[str, ...]:
+        return self.sensor_map.outcome_names
+
+    def positions_m(self) -> np.ndarray:
+        """(n_robots, 2) copy of (x, y)."""
+        return np.stack([self.x_m, self.y_m], axis=1)
+
+    # -- the tick -------------------------------------------------------------------------
+    def sense(self, mask=None) -> np.ndarray:
+        """Scan and apply the sensor map for robots in ``mask`` (default all).
+
+        Returns ``self.outcome``: (n_robots,) int64, index into ``outcome_names`` (rules in
+        order, then the default), -1 for robots not in ``mask``. Range noise comes from each
+        robot's stream (none is drawn for robots beyond ``cull_m`` of every wall)."""
+        m = self._all if mask is None else _mask(mask, self.n_robots)
+        c = self._compiled
+        sc = self.scanner
+        mx, my = self.robot.scanner_mount_m
+        sense_kernel(m, self.x_m, self.y_m, self._cos_h, self._sin_h, mx, my, c.cos_beam, c.sin_beam, c.mask,
+                     c.closer_than_m, c.min_beams, c.min_valid_m, c.cull_m, sc.range_min_m, sc.range_max_m,
+                     sc.noise_stddev_m, sc.noise_stddev_fraction, self.arena.circles, self.arena.segments,
+                     self.streams, self._beam_buf, self.outcome)
+        return self.outcome
+
+    def act(self, left=None, right=None, ticked=None, dt_s: float | None = None, pause=None) -> None:
+        """Start motor programs for robots whose brain ticked, then advance ``dt_s``.
+
+        left, right: (n_robots,) muscle sums (only read where ``ticked``; None: no robot
+        ticked). ticked: (n_robots,) bool (default: every robot that is not busy, when
+        left/right are given). dt_s: seconds (default: the scanner period, 0.2 s for the
+        LDS-01). pause: (n_robots,) bool, which ticks were food ticks (default: where the
+        last sensed outcome is the motor map's ``pause_after`` outcome).
+        """
+        n = self.n_robots
+        dt = self.scanner.period_s if dt_s is None else float(dt_s)
+        if not (dt >= 0.0 and math.isfinite(dt)):
+            raise ConfigError(f"dt_s must be finite and >= 0, got {dt_s!r}")
+        if left is None or right is None:
+            if left is not None or right is not None:
+                raise ConfigError("act: give both left and right, or neither")
+            lf = rt = np.zeros(n)
+            tk = np.zeros(n, np.bool_)
+        else:
+            lf = _broadcast(left, n, "left")
+            rt = _broadcast(right, n, "right")
+            tk = ~self.motor.busy if ticked is None else _mask(ticked, n)
+        pz = (self.outcome == self.pause_outcome) if pause is None else _mask(pause, n)
+        e = self.motor
+        act_kernel(e.kind, e.params, self.robot.linear_noise_fraction, self.robot.angular_noise_fraction,
+                   lf, rt, tk, pz, dt, self._limits, self.arena.circles, self.arena.segments,
+                   self.x_m, self.y_m, self.heading_rad, self._cos_h, self._sin_h, self._gap_lb,
+                   self.v_mps, self.omega_radps, self.contact,
+                   self.streams, e.prog)
+        self.time_s += dt
+
+    def scan(self, rng: np.random.Generator | None = None, beams=None) -> np.ndarray:
+        """Full (or ``beams``-subset) scans (n_robots, k) of the current poses, e.g. for a
+        LaserScan message or a view; noise from ``rng`` (None: noise-free), so viewing
+        never disturbs the robots' own streams."""
+        return self.scanner.scan(self.arena, self.x_m, self.y_m, self.heading_rad,
+                                 mount_m=self.robot.scanner_mount_m, rng=rng, beams=beams)
+
+    def __repr__(self) -> str:
+        return (f"World(n_robots={self.n_robots}, arena={self.arena.name!r}, robot={self.robot.name!r}, "
+                f"scanner={self.scanner.name!r}, sensor_map={self.sensor_map.name!r}, "
+                f"motor_map={self.motor_map.name!r})")
+
+
+def _broadcast(a, n: int, what: str) -> np.ndarray:
+    arr = np.asarray(a, np.float64)
+    if arr.ndim == 0:
+        return np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
+    if not np.isfinite(arr).all() and what in ("x_m", "y_m", "heading_rad"):
+        raise ConfigError(f"{what} must be finite")
+    return np.ascontiguousarray(arr)
+
+
+def _mask(a, n: int) -> np.ndarray:
+    arr = np.asarray(a)
+    if arr.ndim == 0:
+        return np.full(n, bool(arr), np.bool_)
+    if arr.shape != (n,):
+        raise ConfigError(f"mask must be shape ({n},), got {arr.shape}")
+    return np.ascontiguousarray(arr, np.bool_)
+
+
+# -- fused kernels ------------------------------------------------------------------------
+@njit(cache=True)
+def sense_kernel(mask, x, y, cos_h, sin_h, mount_x, mount_y, cos_beam, sin_beam, rule_mask, closer_than,
+                 min_beams, min_valid, cull_m, range_min, range_max, sd_m, sd_frac, circles, segments,
+                 streams, buf, outcome):
+    """outcome[i] = first firing rule, n_rules if none, -1 if not mask[i]."""
+    n_rules = closer_than.shape[0]
+    n_beams = cos_beam.shape[0]
+    noisy = sd_m > 0.0 or sd_frac > 0.0
+    for i in range(x.shape[0]):
+        if not mask[i]:
+            outcome[i] = -1
+            continue
+        outcome[i] = n_rules
+        if n_rules == 0:
+            continue
+        ch = cos_h[i]
+        sh = sin_h[i]
+        ox = x[i] + ch * mount_x - sh * mount_y
+        oy = y[i] + sh * mount_x + ch * mount_y
+        if distance_to_walls(ox, oy, circles, segments) > cull_m:
+            continue  # every beam is longer than any reading that could fire
+        for j in range(n_beams):
+            dx = ch * cos_beam[j] - sh * sin_beam[j]
+            dy = sh * cos_beam[j] + ch * sin_beam[j]
+            t = ray_distance(ox, oy, dx, dy, circles, segments, np.inf)
+            z = 0.0
+            if noisy and range_min <= t <= range_max:
+                z = normal(streams, i)
+            buf[j] = rep117_reading(t, z, range_min, range_max, sd_m, sd_frac)
+        for q in range(n_rules):
+            thr = closer_than[q]
+            count = 0
+            for j in range(n_beams):
+                r = buf[j]
+                if rule_mask[q, j] and r < thr and (r > min_valid or r == -np.inf):
+                    count += 1
+            if count >= min_beams[q]:
+                outcome[i] = q
+                break
+
+
+@njit(cache=True)
+def act_kernel(kind, params, fv, fw, left, right, ticked, pause, dt, limits, circles, segments,
+               x, y, heading, cos_h, sin_h, gap_lb, v, w, contact, streams, prog):
+    """Start programs where ticked (actuation noise from each robot's stream, one draw per
+    command component), then drive every robot through dt of its program."""
+    vmax = limits[0]
+    wmax = limits[1]
+    av = limits[2]
+    aw = limits[3]
+    radius = limits[4]
+    for i in range(x.shape[0]):
+        if ticked[i]:
+            if kind == KIND_BUSBICE:
+                b, ka, va, wa, da, kb, vb, wb, db = busbice_segments(left[i], right[i], params)
+                if ka > STOP:
+                    if fv > 0.0:
+                        va *= 1.0 + fv * normal(streams, i)
+                    if fw > 0.0:
+                        wa *= 1.0 + fw * normal(streams, i)
+                if kb > STOP:
+                    if fv > 0.0:
+                        vb *= 1.0 + fv * normal(streams, i)
+                    if fw > 0.0:
+                        wb *= 1.0 + fw * normal(streams, i)
+                write_program(i, prog, b, ka, va, wa, da, kb, vb, wb, db, pause[i], params)
+            else:
+                vd, wd = differential_command(left[i], right[i], params)
+                if fv > 0.0:
+                    vd *= 1.0 + fv * normal(streams, i)
+                if fw > 0.0:
+                    wd *= 1.0 + fw * normal(streams, i)
+                set_command(i, prog, vd, wd)
+        xi = x[i]
+        yi = y[i]
+        th = heading[i]
+        ch = cos_h[i]
+        sh = sin_h[i]
+        vi = v[i]
+        wi = w[i]
+        gap = gap_lb[i]
+        hit_any = False
+        t_left = dt
+        while t_left > 0.0:
+            vc, wc, d = next_piece(i, prog, t_left)
+            xi, yi, th, ch, sh, vi, wi, hit, gap = drive(xi, yi, th, ch, sh, vi, wi, vc, wc, d, vmax, wmax, av, aw,
+                                                         radius, circles, segments, gap)
+            hit_any = hit_any or hit
+            t_left -= d
+        # renormalise the carried (cos, sin) pair: rotations keep its norm to ~1 ulp each
+        norm = np.sqrt(ch * ch + sh * sh)
+        x[i] = xi
+        y[i] = yi
+        heading[i] = wrap_angle(th)
+        cos_h[i] = ch / norm
+        sin_h[i] = sh / norm
+        v[i] = vi
+        w[i] = wi
+        gap_lb[i] = gap
+        contact[i] = hit_any
+
+
+__all__ = ["World", "act_kernel", "sense_kernel"]
