@@ -22,6 +22,7 @@ import json
 import logging
 import mimetypes
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass, field
 from http import HTTPStatus
@@ -44,6 +45,8 @@ log = logging.getLogger("worminator.viz")
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 WS_PATH = "/ws"
+#: seconds between status messages when nothing changes (they carry the measured speed).
+STATUS_EVERY_S = 1.0
 #: JSON messages that may wait for one viewer before it is disconnected.
 MAX_PENDING_TEXT = 256
 _LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "[::1]", "::1")
@@ -138,6 +141,7 @@ class VizServer:
         self._server = None
         self._frame_task: asyncio.Task | None = None
         self._status_version = -1
+        self._status_sent = 0.0
         self._hello_extra = {"protocol": PROTOCOL_VERSION, "fps": self.fps, "layout": layout,
                              "ws_path": WS_PATH}
 
@@ -354,8 +358,11 @@ class VizServer:
 
     def _broadcast_once(self) -> None:
         snap = self.driver.snapshot()
-        if snap.status_version != self._status_version:
+        now = time.monotonic()
+        # status on every change of the controls, and once a second (the measured speed)
+        if snap.status_version != self._status_version or now - self._status_sent >= STATUS_EVERY_S:
             self._status_version = snap.status_version
+            self._status_sent = now
             text = json.dumps(self.driver.status())
             for v in list(self._viewers):
                 v.send_text(text)

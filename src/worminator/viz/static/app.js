@@ -33,7 +33,7 @@
     status: $("status"), view: $("view"), traces: $("traces"), message: $("message"),
     stimGroup: $("stim-group"), stimFire: $("stim-fire"), ablations: $("ablations"),
     traceAdd: $("trace-add"), traceAddBtn: $("trace-add-btn"), cellNames: $("cell-names"),
-    traceList: $("trace-list"), tooltip: $("tooltip"),
+    traceList: $("trace-list"), tooltip: $("tooltip"), follow: $("follow"),
   };
 
   // ---- state -------------------------------------------------------------------------------
@@ -42,7 +42,7 @@
     kinds: [], isMotor: [], removed: new Set(), index: new Map(),
     frame: null, frames: 0, lastTick: -1, resets: -1, pulse: null,
     trails: [], touches: [], traces: [], traceT: [], focus: 0,
-    hover: -1, geometry: null, seeking: false, fpsMark: [performance.now(), 0], fps: 0,
+    hover: -1, geometry: null, follow: false, seeking: false, fpsMark: [performance.now(), 0], fps: 0,
   };
 
   // ---- connection ----------------------------------------------------------------------------
@@ -295,9 +295,15 @@
     return S.geometry.neural.s / Math.ceil(Math.sqrt(n));
   }
 
+  const FOLLOW_HALF_M = 2.5;
+
   function worldToScreen() {
-    const g = S.geometry, b = S.hello.arena.bounds_m;
-    const [x0, y0, x1, y1] = b;
+    const g = S.geometry, f = S.frame;
+    let [x0, y0, x1, y1] = S.hello.arena.bounds_m;
+    if (S.follow && f && f.nRobots) {
+      const r = Math.min(S.focus, f.nRobots - 1), x = f.poses[3 * r], y = f.poses[3 * r + 1];
+      [x0, y0, x1, y1] = [x - FOLLOW_HALF_M, y - FOLLOW_HALF_M, x + FOLLOW_HALF_M, y + FOLLOW_HALF_M];
+    }
     const pad = 0.04 * Math.max(x1 - x0, y1 - y0);
     const sw = (x1 - x0) + 2 * pad, sh = (y1 - y0) + 2 * pad;
     const scale = Math.min(g.arenaBox.w / sw, g.arenaBox.h / sh);
@@ -409,6 +415,14 @@
   function drawArena(p) {
     const h = S.hello, f = S.frame;
     const T = worldToScreen();
+    const ctx = p.drawingContext;
+    ctx.save();
+    ctx.beginPath(); ctx.rect(S.geometry.half + 1, 0, p.width - S.geometry.half - 1, p.height); ctx.clip();
+    drawArenaInside(p, h, f, T);
+    ctx.restore();
+  }
+
+  function drawArenaInside(p, h, f, T) {
     const a = h.arena;
     p.noFill(); p.stroke(COLORS.wall); p.strokeWeight(2);
     for (const [cx, cy, r] of a.circles) p.circle(T.sx(cx), T.sy(cy), 2 * r * T.scale);
@@ -426,12 +440,12 @@
     if (!f) return;
     const rPx = Math.max(h.robot_radius_m * T.scale, 4);
     const [lo, hi] = h.sensor.sector_rad;
-    const range = (h.sensor.range_m + h.robot_radius_m) * T.scale;
+    const range = h.sensor.range_m * T.scale;  // from the scanner, at the robot's centre
     for (let r = 0; r < f.nRobots; r++) {
       const x = T.sx(f.poses[3 * r]), y = T.sy(f.poses[3 * r + 1]), th = f.poses[3 * r + 2];
       const touching = f.touch[r] > 0;
       // the laser's frontal sector (screen y points down: angles flip sign)
-      p.noStroke();
+      p.stroke(touching ? p.color(255, 177, 90, 230) : p.color(0, 229, 255, 110)); p.strokeWeight(1);
       p.fill(touching ? p.color(255, 177, 90, 150) : p.color(0, 229, 255, 45));
       p.arc(x, y, 2 * Math.max(range, rPx * 2.5), 2 * Math.max(range, rPx * 2.5), -(th + hi), -(th + lo), p.PIE);
       // the worm: a cyan body along the last stretch of its trail, head at the robot
@@ -457,7 +471,8 @@
     p.noStroke(); p.fill(COLORS.label); p.textSize(11); p.textAlign(p.CENTER, p.BOTTOM);
     p.text(`${m} m`, bx + m * T.scale / 2, by - 3);
     p.textAlign(p.LEFT, p.TOP);
-    p.text(`${a.name || "arena"} · ${f.nRobots} robot${f.nRobots > 1 ? "s" : ""}`, g.arenaBox.x + 4, g.arenaBox.y + 2);
+    p.text(`${a.name || "arena"} · ${f.nRobots} robot${f.nRobots > 1 ? "s" : ""}${S.follow ? " · following" : ""}` +
+      ` · touches: orange`, g.arenaBox.x + 4, g.arenaBox.y + 2);
   }
 
   function hover(p) {
@@ -523,7 +538,8 @@
   el.reset.addEventListener("click", () => send({ type: "reset" }));
   el.speed.addEventListener("input", () => { el.speedOut.textContent = fmtSpeed(10 ** Number(el.speed.value)); });
   el.speed.addEventListener("change", () => send({ type: "speed", factor: Number((10 ** Number(el.speed.value)).toPrecision(3)) }));
-  el.layout.addEventListener("change", () => { S.layout = el.layout.value; });
+  el.layout.addEventListener("change", () => { S.layout = el.layout.value; S.hover = -1; el.tooltip.hidden = true; });
+  el.follow.addEventListener("change", () => { S.follow = el.follow.checked; });
   el.robot.addEventListener("change", () => { S.focus = Number(el.robot.value); send({ type: "focus", robot: S.focus }); });
   el.seek.addEventListener("input", () => { S.seeking = true; });
   el.seek.addEventListener("change", () => { S.seeking = false; send({ type: "seek", t_s: Number(el.seek.value) }); });
