@@ -46,6 +46,8 @@ def _add_common(p: argparse.ArgumentParser, version: str, kind: str) -> None:
     if kind == "brain":
         p.add_argument("--latency-json", default=None, metavar="PATH",
                        help="on exit, write the scan-to-command latency samples and percentiles here")
+        p.add_argument("--cpu-timing", action="store_true",
+                       help="also measure the scan callback's CPU time (one extra system call per scan)")
     if version == "ros2":
         p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
         p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
@@ -73,6 +75,7 @@ def _run(args) -> int:
     if args.duration < 0:
         raise ConfigError(f"--duration must be >= 0, got {args.duration}")
     latency_json = getattr(args, "latency_json", None)
+    cpu_timing = getattr(args, "cpu_timing", False)
     if args.ros_version == "ros2":
         if args.domain_id is not None:
             if not 0 <= args.domain_id <= 232:
@@ -85,7 +88,7 @@ def _run(args) -> int:
         from worminator.ros import ros2
 
         return ros2.run(args.node_kind, params, args.ros_args, node_name=args.name, latency_json=latency_json,
-                        duration_s=args.duration)
+                        duration_s=args.duration, cpu_timing=cpu_timing)
     if args.loopback:
         from worminator.ros.loopback import apply_env, ros1_loopback_env
 
@@ -104,4 +107,4 @@ def _run(args) -> int:
     from worminator.ros import ros1
 
     return ros1.run(args.node_kind, params, args.ros_args, node_name=args.name, latency_json=latency_json,
-                    duration_s=args.duration, master_timeout_s=args.master_timeout)
+                    duration_s=args.duration, master_timeout_s=args.master_timeout, cpu_timing=cpu_timing)

@@ -65,8 +65,10 @@ class BrainDriver:
     # -- inputs ---------------------------------------------------------------------------
     def on_scan(self, ranges, angle_min_rad: float, angle_increment_rad: float, range_min_m: float,
                 range_max_m: float, frame_id: str, stamp_s: float, received_ns: int, received_cpu_ns: int) -> None:
-        """One LaserScan; ``received_ns`` / ``received_cpu_ns``: ``time.perf_counter_ns()``
-        and ``time.thread_time_ns()`` when the callback began (the latency starts there)."""
+        """One LaserScan; ``received_ns``: ``time.perf_counter_ns()`` when the callback began
+        (the latency starts there); ``received_cpu_ns``: ``time.thread_time_ns()`` read just
+        after it, or 0 to skip CPU timing (reading the thread CPU clock is a system call,
+        which costs tens of microseconds in some sandboxes)."""
         silence_s = self.watchdog.silence_s()
         if self.watchdog.feed() is WatchdogEvent.RECOVERED:
             self.io.log("info", f"scans are back on {self.params['scan_topic']} after {silence_s:.2f} s without; "
@@ -83,7 +85,8 @@ class BrainDriver:
         self._publish_cmd(out.v_mps, out.omega_radps)
         latency_ns = time.perf_counter_ns() - received_ns
         self.latency.record_ns(latency_ns)
-        self.latency_cpu.record_ns(time.thread_time_ns() - received_cpu_ns)
+        if received_cpu_ns:
+            self.latency_cpu.record_ns(time.thread_time_ns() - received_cpu_ns)
         if self.publishing:
             self.io.publish_activity(self.core.activity(out))
         if self.status_on:
@@ -144,8 +147,10 @@ class BrainDriver:
         """The shutdown summary (latency p50/p99, counts); also written to ``latency_json``."""
         s = self.latency.summary()
         c = self.latency_cpu.summary()
-        lines = [s.format(), c.format("scan-to-command CPU time"),
-                 f"scans {self.core.scans}, ticks {self.core.tick}, scans during a motor program "
+        lines = [s.format()]
+        if c.count:
+            lines.append(c.format("scan-to-command CPU time"))
+        lines += [f"scans {self.core.scans}, ticks {self.core.tick}, scans during a motor program "
                  f"{self.core.skipped_busy}, watchdog stops {self.watchdog.trips}"]
         if self._odom_last_xy is not None:
             lines.append(f"odometry: travelled {self.distance_m:.2f} m")

@@ -97,7 +97,7 @@ def _twist(v: float, w: float, stamped: bool, frame_id: str, rospy):
 class BrainNode:
     """The rospy brain node around a :class:`~worminator.ros.driver.BrainDriver`."""
 
-    def __init__(self, rospy, latency_json: str | None = None) -> None:
+    def __init__(self, rospy, latency_json: str | None = None, cpu_timing: bool = False) -> None:
         from geometry_msgs.msg import Twist, TwistStamped
         from nav_msgs.msg import Odometry
         from sensor_msgs.msg import LaserScan
@@ -112,6 +112,7 @@ class BrainNode:
         p = self.params = _read_params(rospy, BRAIN_PARAMS)
         self.stamped = p["cmd_vel_stamped"]
         self.latency_json = latency_json
+        self.cpu_timing = cpu_timing
         self._String = String
         self.cmd_pub = rospy.Publisher(p["cmd_vel_topic"], TwistStamped if self.stamped else Twist, queue_size=10,
                                        tcp_nodelay=True)
@@ -170,7 +171,7 @@ class BrainNode:
     # -- callbacks (rospy threads) --------------------------------------------------------
     def on_scan(self, msg) -> None:
         t0 = time.perf_counter_ns()
-        c0 = time.thread_time_ns()
+        c0 = time.thread_time_ns() if self.cpu_timing else 0
         ranges = np.asarray(msg.ranges, np.float32)
         stamp = msg.header.stamp.to_sec()
         with self.lock:
@@ -328,7 +329,8 @@ def _argv(params: dict[str, str], ros_args: list[str] | None) -> list[str]:
 
 
 def run(kind: str, params: dict[str, str], ros_args: list[str] | None = None, *, node_name: str | None = None,
-        latency_json: str | None = None, duration_s: float = 0.0, master_timeout_s: float = 0.0) -> int:
+        latency_json: str | None = None, duration_s: float = 0.0, master_timeout_s: float = 0.0,
+        cpu_timing: bool = False) -> int:
     """Run the ``kind`` ("brain" or "sim") node until SIGINT/SIGTERM (or ``duration_s``)."""
     from worminator.ros.ros1_import import import_rospy
     from worminator.ros.runtime import single_robot_runtime
@@ -351,7 +353,7 @@ def run(kind: str, params: dict[str, str], ros_args: list[str] | None = None, *,
             print(f"worminator ros1 {kind}: {requested[0]} while waiting for the ROS master", file=sys.stderr)
             return 130
         rospy.init_node(node_name or f"worminator_{kind}", argv=_argv(params, ros_args), disable_signals=True)
-        node_obj = BrainNode(rospy, latency_json) if kind == "brain" else SimNode(rospy)
+        node_obj = BrainNode(rospy, latency_json, cpu_timing) if kind == "brain" else SimNode(rospy)
         deadline = time.monotonic() + duration_s if duration_s > 0 else math.inf
         while not requested and not rospy.is_shutdown() and time.monotonic() < deadline:
             time.sleep(0.02)

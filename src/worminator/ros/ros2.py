@@ -128,7 +128,8 @@ def _now_s(node) -> float:
 class BrainNode:
     """The rclpy brain node: messages in and out of a :class:`~worminator.ros.driver.BrainDriver`."""
 
-    def __init__(self, rclpy, context, node_name: str = "worminator_brain", latency_json: str | None = None) -> None:
+    def __init__(self, rclpy, context, node_name: str = "worminator_brain", latency_json: str | None = None,
+                 cpu_timing: bool = False) -> None:
         from geometry_msgs.msg import Twist, TwistStamped
         from nav_msgs.msg import Odometry
         from rclpy.qos import (
@@ -148,6 +149,7 @@ class BrainNode:
         p = self.params = _declare(self.node, BRAIN_PARAMS)
         self.stamped = p["cmd_vel_stamped"]
         self.latency_json = latency_json
+        self.cpu_timing = cpu_timing
         self._String = String
         self.cmd_pub = self.node.create_publisher(TwistStamped if self.stamped else Twist, p["cmd_vel_topic"], 10)
         self.driver = BrainDriver(p, self, "ROS 2")
@@ -206,7 +208,7 @@ class BrainNode:
     # -- callbacks ------------------------------------------------------------------------
     def on_scan(self, msg) -> None:
         t0 = time.perf_counter_ns()
-        c0 = time.thread_time_ns()
+        c0 = time.thread_time_ns() if self.cpu_timing else 0
         ranges = np.frombuffer(msg.ranges, dtype=np.float32) if isinstance(msg.ranges, array.array) \
             else np.asarray(msg.ranges, np.float32)
         stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
@@ -346,7 +348,7 @@ def _ros_args(params: dict[str, str], extra: list[str] | None) -> list[str]:
 
 
 def run(kind: str, params: dict[str, str], ros_args: list[str] | None = None, *, node_name: str | None = None,
-        latency_json: str | None = None, duration_s: float = 0.0) -> int:
+        latency_json: str | None = None, duration_s: float = 0.0, cpu_timing: bool = False) -> int:
     """Run the ``kind`` ("brain" or "sim") node until SIGINT/SIGTERM (or ``duration_s``)."""
     rclpy = _import_rclpy()
     from rclpy.executors import SingleThreadedExecutor
@@ -370,7 +372,7 @@ def run(kind: str, params: dict[str, str], ros_args: list[str] | None = None, *,
     stopped = False
     try:
         name = node_name or f"worminator_{kind}"
-        node_obj = BrainNode(rclpy, context, name, latency_json) if kind == "brain" else SimNode(rclpy, context, name)
+        node_obj = BrainNode(rclpy, context, name, latency_json, cpu_timing) if kind == "brain" else SimNode(rclpy, context, name)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node_obj.node)
         deadline = time.monotonic() + duration_s if duration_s > 0 else math.inf

@@ -1,0 +1,190 @@
+"""Scan-to-command latency of the ROS 2 brain node (real rclpy + Fast DDS, loopback only).
+
+    python benchmarks/ros_latency.py                 # 1000 scans at 50 Hz, differential motor map
+    python benchmarks/ros_latency.py --scans 3000 --rate 100 --motor-map busbice --json out.json
+
+Starts ``worminator ros2 brain`` as a subprocess on a reserved ROS_DOMAIN_ID with Fast DDS
+pinned to 127.0.0.1, publishes LaserScans from this process (a wall in the frontal sector
+on every other block of 25 scans, so both sensor outcomes run) and reports:
+
+* brain: from the scan callback's start to the command's publish returning, measured in
+  the node (``--latency-json``), as wall time and as the callback thread's CPU time;
+* round trip: from this process publishing a scan to receiving the status message the brain
+  publishes right after the command (two DDS hops plus the tick, an upper bound);
+* core: the same tick path without a middleware, in this process.
+
+With ``--motor-map busbice`` the brain ticks only between Busbice's timed motor programs
+(most scans then only feed the watchdog), so use ``differential`` (the default) to time
+every scan. Wall-time percentiles depend on what else the machine runs; the CPU time shows
+the cost of the work itself.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+CLI = "import sys; from worminator.cli import main; sys.exit(main())"
+
+
+def percentiles(us: np.ndarray) -> dict:
+    if us.size == 0:
+        return {"count": 0}
+    p50, p90, p99 = np.percentile(us, [50, 90, 99])
+    return {"count": int(us.size), "p50_us": float(p50), "p90_us": float(p90), "p99_us": float(p99),
+            "max_us": float(us.max())}
+
+
+def core_latency(n: int, motor_map: str) -> dict:
+    """The brain's tick path in this process, without ROS."""
+    from worminator.ros.brain import BrainCore
+    from worminator.ros.params import BRAIN_PARAMS, resolve
+    from worminator.ros.runtime import single_robot_runtime
+
+    single_robot_runtime()
+    core = BrainCore(resolve(BRAIN_PARAMS, {"motor_map": motor_map}))
+    core.warm_up()
+    wall = np.full(360, 2.0, np.float32)
+    wall[355:] = 0.3
+    free = np.full(360, 2.0, np.float32)
+    out = []
+    t = 0.0
+    for k in range(n):
+        t += 0.02
+        t0 = time.perf_counter_ns()
+        core.on_scan(wall if (k // 25) % 2 else free, 0.0, math.radians(1.0), 0.12, 3.5, "base_scan", t)
+        core.command()
+        out.append(time.perf_counter_ns() - t0)
+    return percentiles(np.array(out) / 1e3)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scans", type=int, default=1000)
+    ap.add_argument("--rate", type=float, default=50.0, help="scans per second")
+    ap.add_argument("--motor-map", default="differential")
+    ap.add_argument("--json", default=None, help="write the results here")
+    ap.add_argument("--cpu-timing", action="store_true",
+                    help="also time the callback's CPU (adds a system call to the measured path)")
+    args = ap.parse_args(argv)
+
+    from worminator.ros.loopback import apply_env, reserve_domain_id, ros2_loopback_env
+
+    with reserve_domain_id() as domain_id, tempfile.TemporaryDirectory() as tmp:
+        env = ros2_loopback_env(domain_id)
+        apply_env(env)
+        lat_json = Path(tmp) / "brain_latency.json"
+        log = open(Path(tmp) / "brain.log", "wb")  # noqa: SIM115
+        brain = subprocess.Popen([sys.executable, "-c", CLI, "ros2", "brain", "-p", f"motor_map:={args.motor_map}",
+                                  "-p", "publish_activity:=false", "-p", "cmd_rate_hz:=0",
+                                  *(["--cpu-timing"] if args.cpu_timing else []), "--latency-json", str(lat_json)], env={**os.environ, **env},
+                                 stdout=log, stderr=subprocess.STDOUT)
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from rclpy.signals import SignalHandlerOptions
+        from sensor_msgs.msg import LaserScan
+        from std_msgs.msg import String
+
+        ctx = Context()
+        rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("worminator_latency_bench", context=ctx)
+        sent: dict[float, int] = {}
+        round_trip: list[float] = []
+        lock = threading.Lock()
+
+        def on_status(msg) -> None:
+            t = time.perf_counter_ns()
+            stamp = json.loads(msg.data)["scan_stamp"]
+            with lock:
+                t0 = sent.pop(round(stamp, 6), None)
+            if t0 is not None:
+                round_trip.append((t - t0) / 1e3)
+
+        node.create_subscription(String, "/worminator/status", on_status, 100)
+        pub = node.create_publisher(LaserScan, "/scan", qos_profile_sensor_data)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        spinning = True
+
+        def spin() -> None:
+            while spinning:
+                ex.spin_once(timeout_sec=0.01)
+
+        th = threading.Thread(target=spin, daemon=True)
+        th.start()
+        deadline = time.monotonic() + 180
+        while node.count_subscribers("/scan") == 0 or node.count_publishers("/worminator/status") == 0:
+            if brain.poll() is not None or time.monotonic() > deadline:
+                print((Path(tmp) / "brain.log").read_text(), file=sys.stderr)
+                return 1
+            time.sleep(0.1)
+        time.sleep(1.0)
+        msg = LaserScan()
+        msg.header.frame_id = "base_scan"
+        msg.angle_min, msg.angle_increment = 0.0, math.radians(1.0)
+        msg.angle_max = math.radians(359.0)
+        msg.range_min, msg.range_max = 0.12, 3.5
+        wall = np.full(360, 2.0, np.float32)
+        wall[355:] = 0.3
+        free = np.full(360, 2.0, np.float32)
+        period = 1.0 / args.rate
+        next_t = time.monotonic()
+        for k in range(args.scans):
+            msg.ranges = (wall if (k // 25) % 2 else free).tolist()
+            now = node.get_clock().now()
+            msg.header.stamp = now.to_msg()
+            stamp = round(msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, 6)
+            with lock:
+                sent[stamp] = time.perf_counter_ns()
+            pub.publish(msg)
+            next_t += period
+            time.sleep(max(0.0, next_t - time.monotonic()))
+        time.sleep(1.0)
+        brain.send_signal(signal.SIGINT)
+        brain.wait(timeout=60)
+        spinning = False
+        th.join(timeout=2)
+        node.destroy_node()
+        rclpy.shutdown(context=ctx)
+        log.close()
+        stats = json.loads(lat_json.read_text())
+        brain_us = np.array(stats["samples_us"])
+    results = {
+        "scans_sent": args.scans, "rate_hz": args.rate, "motor_map": args.motor_map,
+        "brain_wall": percentiles(brain_us), "brain_cpu": stats["cpu"] if args.cpu_timing else {"count": 0},
+        "round_trip": percentiles(np.array(round_trip)),
+        "core_no_middleware": core_latency(min(args.scans, 2000), args.motor_map),
+        "load_average": os.getloadavg(), "cpus": os.cpu_count(),
+    }
+    rows = [("brain node, scan callback -> cmd published (wall)", results["brain_wall"]),
+            ("brain node, same, CPU time of the callback thread", results["brain_cpu"]),
+            ("round trip: scan published -> status received", results["round_trip"]),
+            ("core tick path, no middleware (wall)", results["core_no_middleware"])]
+    print(f"ROS 2 scan-to-command latency, {args.scans} scans at {args.rate:g} Hz, motor map {args.motor_map}, "
+          f"load average {results['load_average'][0]:.2f} on {results['cpus']} CPUs")
+    for name, r in rows:
+        if r.get("count"):
+            print(f"  {name:<52} n={r['count']:<5} p50 {r['p50_us']:7.0f} us  p99 {r['p99_us']:7.0f} us  "
+                  f"max {r['max_us']:7.0f} us")
+        else:
+            print(f"  {name:<52} no samples")
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
