@@ -118,7 +118,8 @@ class ClosedLoop:
     # -- state for front ends ------------------------------------------------------------
     @property
     def t_s(self) -> float:
-        return self.world.time_s
+        """Simulated seconds: ticks x brain_dt_s (counted, so no float drift over long runs)."""
+        return self.n_ticks * self.brain_dt_s
 
     @property
     def pose(self) -> np.ndarray:
@@ -252,7 +253,7 @@ class ClosedLoop:
         w = self.world
         for t in range(n_ticks):
             self.step()
-            traj.t_s[t] = w.time_s
+            traj.t_s[t] = self.t_s
             traj.x_m[t] = w.x_m
             traj.y_m[t] = w.y_m
             traj.heading_rad[t] = w.heading_rad
