@@ -233,10 +233,15 @@ def test_ablation_toggles_the_network_live(make_server, client_for):
 
 
 def test_reset_goes_back_to_the_start(make_server, client_for):
-    srv = make_server(speed=10.0)
+    srv = make_server(speed=20.0)
     c = client_for(srv)
-    moved = c.frames_until(lambda f: f.tick > 20)
+    moved = c.frames_until(lambda f: f.tick > 20 and np.hypot(*f.poses[0, :2]) > 0.1, timeout_s=20)
     assert moved.t_s > 3.9
+    # a viewer joining now gets the path so far
+    late = client_for(srv)
+    trail = late.hello["history"]["trails"][0]
+    assert len(trail) >= 2 and trail[0] == [0.0, 0.0]
+    assert np.hypot(*(np.array(trail[-1]) - late.frame().poses[0, :2])) < 0.5
     assert c.request(type="reset")["request"] == "reset"
     st = c.text(lambda t: t["type"] == "status" and t["resets"] == 1)
     assert st["t_s"] < 1.0
@@ -246,6 +251,7 @@ def test_reset_goes_back_to_the_start(make_server, client_for):
     c.request(type="reset")
     f = c.frames_until(lambda f: f.tick == 0 and f.paused)
     assert f.t_s == 0.0 and f.poses[0].tolist() == pytest.approx([0.0, 0.0, 0.0])
+    assert client_for(srv).hello["history"]["trails"] == [[[0.0, 0.0]]]
 
 
 def test_malformed_messages_get_errors_and_the_connection_stays(make_server, client_for):

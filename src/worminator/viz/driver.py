@@ -29,6 +29,12 @@ from worminator.viz.protocol import FLAG_ENDED, FLAG_PAUSED, FLAG_REPLAY, SPEED_
 
 log = logging.getLogger("worminator.viz")
 
+#: trail points kept for viewers that join late (all robots together), and their spacing.
+HISTORY_POINTS = 50_000
+HISTORY_STEP_M = 0.02
+#: touch marks kept for late viewers.
+HISTORY_TOUCHES = 2_000
+
 #: groups listed first in the page's ablation panel (the paper's Table 1).
 TABLE1_GROUPS = ("table1-gaba", "table1-serotonin", "table1-dopamine")
 
@@ -52,6 +58,35 @@ class Snapshot:
     activity: np.ndarray | None
     fired: np.ndarray | None
     status_version: int
+
+
+class _History:
+    """Each robot's recent path (points at least HISTORY_STEP_M apart) and touch marks, so
+    a viewer that connects late (or reloads) sees the trail so far."""
+
+    def __init__(self, n_robots: int) -> None:
+        from collections import deque
+
+        per_robot = max(500, HISTORY_POINTS // max(n_robots, 1))
+        self.trails = [deque(maxlen=per_robot) for _ in range(n_robots)]
+        self.touches: deque = deque(maxlen=HISTORY_TOUCHES)
+
+    def add(self, pose: np.ndarray, touch: np.ndarray) -> None:
+        for b, tr in enumerate(self.trails):
+            x, y = float(pose[b, 0]), float(pose[b, 1])
+            if not tr or (x - tr[-1][0]) ** 2 + (y - tr[-1][1]) ** 2 >= HISTORY_STEP_M ** 2:
+                tr.append((round(x, 4), round(y, 4)))
+            if touch[b]:
+                self.touches.append((round(x, 4), round(y, 4), b))
+
+    def clear(self) -> None:
+        for tr in self.trails:
+            tr.clear()
+        self.touches.clear()
+
+    def as_dict(self) -> dict:
+        return {"trails": [[list(p) for p in tr] for tr in self.trails],
+                "touches": [list(t) for t in self.touches]}
 
 
 def _arena_dict(arena) -> dict:
@@ -274,6 +309,7 @@ class LiveDriver(_Base):
         self._fired_acc = np.zeros((self.n_robots, len(self._cells)), bool)
         #: (B, N) electrode stimulations waiting for each robot's next brain tick
         self._stim = np.zeros((self.n_robots, len(self._cells)), bool)
+        self._history = _History(self.n_robots)
         self._publish()
 
     # -- metadata ---------------------------------------------------------------------------
@@ -308,6 +344,7 @@ class LiveDriver(_Base):
         with self._lock:
             removed = np.flatnonzero(self._removed).tolist()
             ablated = sorted(k for k, on in self._ablated.items() if on)
+            history = self._history.as_dict()
         return {
             "type": "hello",
             "mode": self.mode,
@@ -327,6 +364,7 @@ class LiveDriver(_Base):
             "robot_radius_m": float(getattr(robot, "radius_m", 0.105)),
             "actions": _actions(),
             "activity": True,
+            "history": history,
         }
 
     def status(self) -> dict:
@@ -378,6 +416,7 @@ class LiveDriver(_Base):
         with self._lock:
             self._pose, self._touch, self._action, self._activity = pose, touch, action, activity
             self._t = t_s
+            self._history.add(pose, touch)
             if fired.shape == self._fired_acc.shape:
                 self._fired_acc |= fired
 
@@ -427,6 +466,7 @@ class LiveDriver(_Base):
             self._error = ""
             with self._lock:
                 self._fired_acc[:] = False
+                self._history.clear()
             self._stim[:] = False
             self._read_network()
             self._publish()
@@ -571,9 +611,17 @@ class ReplayDriver(_Base):
             "robot_radius_m": self._radius_m,
             "actions": _actions(),
             "activity": False,
+            "history": self._history_to(self._k),
             "replay": {"n_ticks": self.traj.n_ticks, "t_end_s": float(self.traj.t_s[-1]),
                        "warnings": list(self.warnings)},
         }
+
+    def _history_to(self, k: int) -> dict:
+        h = _History(self.n_robots)
+        tr = self.traj
+        for j in range(k + 1):
+            h.add(np.stack([tr.x_m[j], tr.y_m[j]], axis=1), tr.touch[j])
+        return h.as_dict()
 
     def status(self) -> dict:
         out = super().status()

@@ -117,8 +117,12 @@
       h.kinds.indexOf("motor"), h.kinds.indexOf("muscle"),
     ];
     for (const i of defaults) if (i !== undefined && i >= 0) addTrace(i);
-    S.resets = -1;
+    S.resets = h.status ? h.status.resets : -1;
     clearRun();
+    if (h.history) {  // the path so far, for a viewer that joins late or reloads
+      h.history.trails.forEach((tr, r) => { if (r < S.trails.length) S.trails[r] = tr.slice(-MAX_TRAIL); });
+      S.touches = h.history.touches.slice(-MAX_TOUCH_MARKS);
+    }
     onStatus(h.status);
   }
 
