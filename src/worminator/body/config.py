@@ -66,7 +66,10 @@ class Table:
         if key in self.data:
             return self.data[key]
         if default is _MISSING:
-            raise ConfigError(f"{self.where}: missing key {key!r}")
+            unread = [k for k in self.data if k not in self._read]
+            close = difflib.get_close_matches(key, unread, n=1)
+            hint = f" (found {close[0]!r}: a typo?)" if close else ""
+            raise ConfigError(f"{self.where}: missing key {key!r}{hint}")
         return default
 
     def has(self, key: str) -> bool:

@@ -47,6 +47,9 @@ from worminator.errors import ConfigError
 CONTACT_GAP_M = 1e-9
 #: largest position error (metres) one sub-step of a velocity ramp may make.
 RAMP_TOLERANCE_M = 1e-5
+#: a pose must be at least this far (metres) from every wall (a robot left by a contact is
+#: 1-2 nm away; closer than this counts as overlapping).
+MIN_PLACEMENT_GAP_M = 1e-12
 #: translations shorter than this (metres) are dropped.
 MIN_TRAVEL_M = 1e-13
 _HALF_PI = 0.5 * math.pi
@@ -260,9 +263,9 @@ def sweep(px, py, heading, v, w, t_max, radius, circles, segments):
         gap = (rc - dist if inside else dist - rc) - radius
         if gap > reach or gap <= 0.0:
             continue  # cannot get there within this arc (or already overlapping: invalid)
-        # Contact level: CONTACT_GAP_M, or half the gap if a rounding miss left it closer,
-        # so the start is always strictly outside the level being crossed.
-        lvl = min(CONTACT_GAP_M, 0.5 * gap)
+        # Contact level: CONTACT_GAP_M; only if rounding has left the robot at or inside that
+        # level, half its gap, so the start is always strictly outside the level crossed.
+        lvl = CONTACT_GAP_M if gap > CONTACT_GAP_M else 0.5 * gap
         rho = rc - radius - lvl if inside else rc + radius + lvl
         t = _circle_first(px, py, ch, sh, kappa, v, t_max, cx, cy, rho)
         if t < best:
@@ -277,7 +280,7 @@ def sweep(px, py, heading, v, w, t_max, radius, circles, segments):
         gap = segment_distance(px, py, ax, ay, bx, by) - radius
         if gap > reach or gap <= 0.0:
             continue
-        lvl = min(CONTACT_GAP_M, 0.5 * gap)
+        lvl = CONTACT_GAP_M if gap > CONTACT_GAP_M else 0.5 * gap
         t = _segment_first(px, py, ch, sh, kappa, v, t_max, ax, ay, bx, by, radius + lvl)
         if t < best:
             best = t
@@ -466,7 +469,7 @@ def integrate(
     dt = _check_dt(dt_s)
     arena = arena if arena is not None else Arena()
     if arena.n_primitives:
-        arena.check_placement(x, y, robot.radius_m, CONTACT_GAP_M)
+        arena.check_placement(x, y, robot.radius_m, MIN_PLACEMENT_GAP_M)
     contact = np.zeros(x.shape[0], np.bool_)
     _drive_batch(x, y, h, v, w, vc, wc, dt, limits_array(robot), arena.circles, arena.segments, contact)
     return x, y, h, v, w, contact
@@ -484,6 +487,7 @@ def _check_dt(dt_s) -> float:
 
 __all__ = [
     "CONTACT_GAP_M",
+    "MIN_PLACEMENT_GAP_M",
     "RAMP_TOLERANCE_M",
     "arc_displacement",
     "arc_step",

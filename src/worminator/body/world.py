@@ -30,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from worminator.body.arena import Arena, distance_to_walls, load_arena, ray_distance
-from worminator.body.kinematics import CONTACT_GAP_M, drive, limits_array, wrap_angle
+from worminator.body.kinematics import MIN_PLACEMENT_GAP_M, drive, limits_array, wrap_angle
 from worminator.body.motor_map import (
     KIND_BUSBICE,
     STOP,
@@ -143,7 +143,7 @@ class World:
         x = np.where(m, _broadcast(x_m, n, "x_m"), self.x_m)
         y = np.where(m, _broadcast(y_m, n, "y_m"), self.y_m)
         h = np.where(m, _broadcast(heading_rad, n, "heading_rad"), self.heading_rad)
-        self.arena.check_placement(x, y, self.robot.radius_m, CONTACT_GAP_M)
+        self.arena.check_placement(x, y, self.robot.radius_m, MIN_PLACEMENT_GAP_M)
         self.x_m[:] = x
         self.y_m[:] = y
         self.heading_rad[:] = (h + math.pi) % (2 * math.pi) - math.pi
