@@ -170,6 +170,13 @@ def test_toggling_an_ablation_changes_the_network(make_server, open_page, client
     pg.wait("() => document.querySelector(\"input[data-group='table1-dopamine']\").checked")
     box.uncheck()
     pg.wait("() => worminator.status.removed.length === 2")
+    # shift-click traces a cell
+    xy = pg.js("() => worminator.cellClientXY('RIML')")
+    pg.page.keyboard.down("Shift")
+    pg.page.mouse.click(xy["x"], xy["y"])
+    pg.page.keyboard.up("Shift")
+    assert "RIML" in pg.js("() => worminator.traces")
+    assert "RIML" in pg.page.locator("#trace-list").inner_text()
     # layouts switch on the page
     pg.page.select_option("#layout", "body")
     pg.page.select_option("#layout", "class")

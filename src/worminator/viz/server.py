@@ -154,7 +154,10 @@ class VizServer:
         return f"http://{host}:{self.port}/"
 
     async def start(self) -> None:
-        from websockets.asyncio.server import serve
+        try:
+            from websockets.asyncio.server import serve
+        except ImportError:
+            raise VizError("the live view needs websockets >= 13: pip install 'worminator[viz]'") from None
 
         try:
             self._server = await serve(
