@@ -268,50 +268,26 @@ class SimNode:
             self.rospy.loginfo(f"no command on {self.params['cmd_vel_topic']} yet; the robot stands still")
 
     def on_scan_timer(self, _event) -> None:
-        sc = self.core.scanner
+        from worminator.ros.simcore import fill_laser_scan
+
         with self.lock:
             ranges = self.core.scan()
-        msg = self._LaserScan()
-        msg.header.stamp = self.rospy.Time.now()
-        msg.header.frame_id = self.params["scan_frame_id"]
-        msg.angle_min = sc.angle_min_rad
-        msg.angle_max = sc.angle_max_rad
-        msg.angle_increment = sc.angle_increment_rad
-        msg.time_increment = sc.period_s / sc.n_beams
-        msg.scan_time = sc.period_s
-        msg.range_min = sc.range_min_m
-        msg.range_max = sc.range_max_m
+        msg = fill_laser_scan(self._LaserScan(), self.core.scanner, self.rospy.Time.now(),
+                              self.params["scan_frame_id"])
         msg.ranges = ranges.tolist()
         self.scan_pub.publish(msg)
 
     def on_odom_timer(self, _event) -> None:
-        from worminator.ros.simcore import yaw_to_quaternion
+        from worminator.ros.simcore import fill_odometry, fill_transform
 
         with self.lock:
             o = self.core.odometry()
         stamp = self.rospy.Time.now()
-        msg = self._Odometry()
-        msg.header.stamp = stamp
-        msg.header.frame_id = self.params["odom_frame"]
-        msg.child_frame_id = self.params["base_frame"]
-        msg.pose.pose.position.x = o.x_m
-        msg.pose.pose.position.y = o.y_m
-        qx, qy, qz, qw = yaw_to_quaternion(o.heading_rad)
-        q = msg.pose.pose.orientation
-        q.x, q.y, q.z, q.w = qx, qy, qz, qw
-        msg.twist.twist.linear.x = o.v_mps
-        msg.twist.twist.angular.z = o.omega_radps
-        self.odom_pub.publish(msg)
+        frames = (self.params["odom_frame"], self.params["base_frame"])
+        self.odom_pub.publish(fill_odometry(self._Odometry(), o, stamp, *frames))
         if self.tf_pub is not None:
-            t = self._TransformStamped()
-            t.header.stamp = stamp
-            t.header.frame_id = self.params["odom_frame"]
-            t.child_frame_id = self.params["base_frame"]
-            t.transform.translation.x = o.x_m
-            t.transform.translation.y = o.y_m
-            r = t.transform.rotation
-            r.x, r.y, r.z, r.w = qx, qy, qz, qw
-            self.tf_pub.publish(self._TFMessage(transforms=[t]))
+            self.tf_pub.publish(self._TFMessage(transforms=[fill_transform(self._TransformStamped(), o, stamp,
+                                                                           *frames)]))
 
     def stop(self) -> None:
         for t in self.timers:

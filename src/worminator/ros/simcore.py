@@ -99,4 +99,45 @@ def yaw_to_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
     return 0.0, 0.0, math.sin(0.5 * yaw_rad), math.cos(0.5 * yaw_rad)
 
 
-__all__ = ["Odometry", "SimCore", "yaw_to_quaternion"]
+__all__ = ["Odometry", "SimCore", "fill_laser_scan", "fill_odometry", "fill_transform", "yaw_to_quaternion"]
+
+
+def fill_laser_scan(msg, scanner, stamp, frame_id: str):
+    """Set a sensor_msgs/LaserScan's geometry and header (ROS 1 and ROS 2 alike); the
+    caller sets ``msg.ranges`` in its middleware's array type."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.angle_min = scanner.angle_min_rad
+    msg.angle_max = scanner.angle_max_rad
+    msg.angle_increment = scanner.angle_increment_rad
+    msg.time_increment = scanner.period_s / scanner.n_beams
+    msg.scan_time = scanner.period_s
+    msg.range_min = scanner.range_min_m
+    msg.range_max = scanner.range_max_m
+    return msg
+
+
+def fill_odometry(msg, odom: Odometry, stamp, odom_frame: str, base_frame: str):
+    """Set a nav_msgs/Odometry from ``odom`` (ROS 1 and ROS 2 alike)."""
+    msg.header.stamp = stamp
+    msg.header.frame_id = odom_frame
+    msg.child_frame_id = base_frame
+    msg.pose.pose.position.x = odom.x_m
+    msg.pose.pose.position.y = odom.y_m
+    q = msg.pose.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_to_quaternion(odom.heading_rad)
+    msg.twist.twist.linear.x = odom.v_mps
+    msg.twist.twist.angular.z = odom.omega_radps
+    return msg
+
+
+def fill_transform(t, odom: Odometry, stamp, odom_frame: str, base_frame: str):
+    """Set a geometry_msgs/TransformStamped odom_frame -> base_frame from ``odom``."""
+    t.header.stamp = stamp
+    t.header.frame_id = odom_frame
+    t.child_frame_id = base_frame
+    t.transform.translation.x = odom.x_m
+    t.transform.translation.y = odom.y_m
+    r = t.transform.rotation
+    r.x, r.y, r.z, r.w = yaw_to_quaternion(odom.heading_rad)
+    return t
