@@ -1,0 +1,184 @@
+"""``worminator experiment``: perturbation experiments from TOML specs (and the paper's).
+
+    worminator experiment paper --out results/paper            # Figures 2, 3, speeds, report
+    worminator experiment paper --out DIR --source white1986-a --model lif
+    worminator experiment run my_spec.toml --out DIR --workers 4
+    worminator experiment run my_spec.toml --out DIR --resume  # after Ctrl-C or a crash
+    worminator experiment analyse DIR                          # tables, figures, report again
+    worminator experiment show paper                           # the expanded spec as TOML
+    worminator experiment presets
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from worminator.errors import ConfigError
+
+
+def _run_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output folder")
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted experiment in DIR (finished runs are kept)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None, metavar="N",
+                       help="run on a local Ray with N worker CPUs (default: in this process)")
+    where.add_argument("--address", default=None, metavar="ADDR",
+                       help="run on an existing Ray cluster (auto, ray://host:10001, ...)")
+    p.add_argument("--source", default=None, help="run the spec on this connectome (dataset name or file)")
+    p.add_argument("--model", default=None, help="run the spec with this neuron model")
+    p.add_argument("--robots", type=int, default=None, help="robots per condition and seed (default: the spec's)")
+    p.add_argument("--seeds", type=int, default=None, help="replicate runs per condition (default: the spec's)")
+    p.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                   help="simulated seconds per run (default: the spec's)")
+    p.add_argument("--seed", type=int, default=None, help="the spec seed every run's seed derives from")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def register(sub) -> None:
+    p = sub.add_parser("experiment", help="perturbation experiments: conditions x seeds, tables, figures, report",
+                       description="Run perturbation experiments described by TOML specs.")
+    esub = p.add_subparsers(dest="experiment_command", metavar="ACTION")
+    p.set_defaults(func=lambda args: (p.print_help(), 0)[1])
+
+    q = esub.add_parser("paper", help="the paper's Figure 2, Figure 3 and speed figures (preset 'paper')")
+    _run_options(q)
+    q.set_defaults(func=_paper)
+
+    q = esub.add_parser("run", help="run an experiment spec (TOML file or preset name)")
+    q.add_argument("spec", metavar="SPEC", help="spec file (.toml) or preset name")
+    _run_options(q)
+    q.set_defaults(func=_run)
+
+    q = esub.add_parser("analyse", aliases=["analyze"], help="write tables, figures and the report of a finished DIR")
+    q.add_argument("dir", type=Path, metavar="DIR")
+    q.set_defaults(func=_analyse)
+
+    q = esub.add_parser("show", help="print a spec expanded (sweeps as conditions, run seeds)")
+    q.add_argument("spec", metavar="SPEC", help="spec file (.toml) or preset name")
+    q.add_argument("--runs", action="store_true", help="list the runs with their seeds instead")
+    q.set_defaults(func=_show)
+
+    q = esub.add_parser("presets", help="list the bundled experiment presets")
+    q.set_defaults(func=_presets)
+
+
+def _adjusted(spec, args):
+    spec = spec.with_network(source=args.source, model=args.model)
+    changes = {}
+    if args.robots is not None:
+        if args.robots < 1:
+            raise ConfigError(f"--robots must be >= 1, got {args.robots}")
+        changes["robots"] = args.robots
+    if args.seeds is not None:
+        if args.seeds < 1:
+            raise ConfigError(f"--seeds must be >= 1, got {args.seeds}")
+        changes["seeds"] = tuple(range(args.seeds))
+    if args.duration is not None:
+        if not args.duration > 0:
+            raise ConfigError(f"--duration must be positive, got {args.duration}")
+        changes["duration_s"] = float(args.duration)
+    if args.seed is not None:
+        if args.seed < 0:
+            raise ConfigError(f"--seed must be >= 0, got {args.seed}")
+        changes["seed"] = args.seed
+    return spec.replace(**changes) if changes else spec
+
+
+def _paper(args) -> int:
+    from worminator.experiments.spec import load_preset
+
+    return _execute(_adjusted(load_preset("paper"), args), args, "worminator experiment paper")
+
+
+def _run(args) -> int:
+    from worminator.experiments.spec import load_spec
+
+    return _execute(_adjusted(load_spec(args.spec), args), args, f"worminator experiment run {args.spec}")
+
+
+def _execute(spec, args, command: str) -> int:
+    from worminator.experiments.runner import run_experiment
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers must be >= 1, got {args.workers}")
+    n_runs = len(spec.runs())
+    where = (f"Ray ({args.workers} workers)" if args.workers else f"Ray at {args.address}" if args.address
+             else "this process")
+    print(f"{spec.name}: {len(spec.conditions)} conditions x {len(spec.seeds)} seed(s) x {spec.robots} robots x "
+          f"{spec.duration_s:g} s = {n_runs} runs, in {where}; writing {args.out}", flush=True)
+    t0 = time.perf_counter()
+    try:
+        result = run_experiment(spec, args.out, resume=args.resume, workers=args.workers, address=args.address,
+                                progress=not args.no_progress)
+    except KeyboardInterrupt:
+        saved = len(list((args.out / "runs").rglob("*.parquet"))) if (args.out / "runs").exists() else 0
+        print(f"\ninterrupted: {saved} of {n_runs} runs are saved in {args.out}; continue with: "
+              f"{command} --out {args.out} --resume" + _flags(args), file=sys.stderr)
+        return 130
+    wall = time.perf_counter() - t0
+    reused = f", {len(result.reused)} reused" if result.reused else ""
+    print(f"{len(result.ran)} runs in {result.run_wall_s:.2f} s{reused}; analysis {result.analysis_wall_s:.2f} s; "
+          f"total {wall:.2f} s")
+    _print_outcome(result.outputs, args.out)
+    return 0
+
+
+def _flags(args) -> str:
+    out = ""
+    for flag in ("source", "model", "robots", "seeds", "duration", "seed", "workers", "address"):
+        v = getattr(args, flag, None)
+        if v is not None:
+            out += f" --{flag} {v}"
+    return out
+
+
+def _print_outcome(outputs: dict, out: Path) -> None:
+    print(f"{'condition':<28} {'robots':>6} {'speed m/s':>10} {'SEM':>8}")
+    for r in outputs["speed"]:
+        print(f"{r['label'][:28]:<28} {r['robots']:>6} {r['mean_speed_mps']:>10.4f} {r['sem_mps']:>8.4f}")
+    for r in outputs.get("reference", []):
+        print(f"{r['label']}: {r['metric']} reference {r['reference']:g} (SEM {r['reference_sem']:g}), measured "
+              f"{r['measured']:.4g} (SEM {r['measured_sem']:.2g}): {r['verdict']}")
+    for c in outputs.get("claims", []):
+        print(f"claim {c['verdict']}: {c['text']}")
+    print(f"wrote {out / 'report.md'}, {out / 'tables'}/, {out / 'figures'}/, {out / 'runs'}/")
+
+
+def _analyse(args) -> int:
+    from worminator.experiments.analysis import analyse_experiment
+    from worminator.experiments.spec import ExperimentSpec
+
+    spec_path = args.dir / "spec.toml"
+    if not spec_path.exists():
+        raise ConfigError(f"{args.dir}: no spec.toml; not an experiment folder")
+    spec = ExperimentSpec.load(spec_path)
+    t0 = time.perf_counter()
+    outputs = analyse_experiment(spec, args.dir)
+    print(f"analysed {args.dir} in {time.perf_counter() - t0:.2f} s")
+    _print_outcome(outputs, args.dir)
+    return 0
+
+
+def _show(args) -> int:
+    from worminator.experiments.spec import load_spec
+
+    spec = load_spec(args.spec)
+    if args.runs:
+        for run in spec.runs():
+            print(f"{run.relpath(spec)}\tcondition={run.condition}\treplicate={run.replicate}\tseed={run.seed}")
+    else:
+        sys.stdout.write(spec.to_toml())
+    return 0
+
+
+def _presets(args) -> int:
+    from worminator.experiments.spec import load_preset, preset_names
+
+    for name in preset_names():
+        spec = load_preset(name)
+        print(f"{name}\t{spec.description}")
+    return 0

@@ -1,0 +1,273 @@
+"""Run an experiment: every condition x seed run, in-process or on Ray, resumable.
+
+    from worminator.experiments import load_spec, run_experiment
+    result = run_experiment(load_spec("paper"), "results/paper")              # in-process
+    result = run_experiment(spec, "results/paper", workers=4)                 # local Ray
+    result = run_experiment(spec, "results/paper", address="auto")            # a Ray cluster
+    result = run_experiment(spec, "results/paper", resume=True)               # after Ctrl-C
+
+Output folder::
+
+    spec.toml                         the expanded spec (sweeps as conditions)
+    experiment.json                   name, fingerprint, runs, versions
+    runs/<condition>/seed-NNN.parquet one file per condition x seed run (Trajectories)
+    tables/, figures/, report.md      written by worminator.experiments.analysis
+
+Determinism: a run's result depends only on the spec and the run (its seed is
+``spec.run_seed(spec seed, condition name, replicate)``), never on where or in which order
+it runs, so in-process, Ray and resumed experiments give identical files.
+
+Crash safety: each run is written (atomically: a temporary file, then a rename) as soon as
+it finishes, by the driver process; a run interrupted (Ctrl-C, kill, crash) leaves no file
+and is run again by ``resume=True``. A run file records the fingerprint of the
+configuration that produced it, so resuming with a changed spec never mixes results.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from worminator.errors import ConfigError, WorminatorError
+from worminator.experiments.spec import ExperimentSpec, RunSpec
+
+# compiled base networks of this process, by the settings that determine them
+_NETWORKS: dict[str, tuple[Any, Any]] = {}
+
+
+def base_network(config) -> tuple[Any, Any]:
+    """(Connectome, unperturbed Network) for a LoopConfig; compiled once per process."""
+    key = json.dumps([config.source, config.model, config.model_params, config.order, config.readout],
+                     sort_keys=True, default=str)
+    hit = _NETWORKS.get(key)
+    if hit is None:
+        from worminator.connectome import load
+        from worminator.engine import compile_network
+
+        connectome = load(config.source)
+        net = compile_network(connectome, config.model, params=config.model_params, order=config.order,
+                              readout=config.readout)
+        hit = _NETWORKS[key] = (connectome, net)
+    return hit
+
+
+def _own_params(net):
+    """The network with private copies of its populations' parameter arrays.
+
+    Simulation writes the ablation into the parameters in place (``can_fire`` false,
+    thresholds infinite), and perturbed networks share those arrays with the cached base
+    network: without copies, a run after an ablation would inherit it.
+    """
+    from dataclasses import replace
+
+    pops = tuple(replace(p, params={k: np.array(v, copy=True) for k, v in p.params.items()}) for p in net.populations)
+    return replace(net, populations=pops)
+
+
+def run_fingerprint(spec: ExperimentSpec, run: RunSpec) -> str:
+    """SHA-256 (16 hex) of everything that determines one run's result."""
+    cond = spec.conditions[run.condition_index]
+    data = {"config": spec.loop_config(cond, run.replicate).to_dict(),
+            "perturbations": cond.perturbation.to_list(), "replicate": run.replicate}
+    return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def execute_run(spec: ExperimentSpec, run: RunSpec):
+    """Run one condition x seed: perturb the base network, run the closed loop.
+
+    Returns the Trajectories, with ``config["experiment"]`` naming the experiment, the
+    condition, its perturbations (dicts) and the run's fingerprint.
+    """
+    from worminator.loop import ClosedLoop
+
+    cond = spec.conditions[run.condition_index]
+    config = spec.loop_config(cond, run.replicate)
+    connectome, net = base_network(config)
+    net = _own_params(cond.perturbation.apply(net, seed=run.seed))
+    loop = ClosedLoop(config, connectome=connectome, network=net)
+    traj = loop.run()
+    traj.config["experiment"] = {
+        "name": spec.name, "condition": cond.name, "label": cond.title, "replicate": run.replicate,
+        "seed": run.seed, "spec_seed": spec.seed, "perturbations": cond.perturbation.to_list(),
+        "params": dict(cond.params), "run_fingerprint": run_fingerprint(spec, run),
+    }
+    return traj
+
+
+def _remote_run(spec: ExperimentSpec, run: RunSpec):
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+    return execute_run(spec, run)
+
+
+@dataclass
+class ExperimentResult:
+    """What run_experiment did and wrote."""
+
+    spec: ExperimentSpec
+    out: Path
+    runs: list[RunSpec]
+    ran: list[RunSpec] = field(default_factory=list)
+    reused: list[RunSpec] = field(default_factory=list)
+    wall_s: float = 0.0
+    run_wall_s: float = 0.0
+    analysis_wall_s: float = 0.0
+    outputs: dict[str, Any] = field(default_factory=dict)
+
+    def run_path(self, run: RunSpec) -> Path:
+        return self.out / run.relpath(self.spec)
+
+    def load(self, run: RunSpec):
+        from worminator.loop import Trajectories
+
+        return Trajectories.load(self.run_path(run))
+
+
+def _prepare(spec: ExperimentSpec, out: Path, resume: bool) -> tuple[list[RunSpec], list[RunSpec]]:
+    """Create or check the output folder; (runs to do, runs already done)."""
+    from worminator.loop.runner import versions
+
+    runs = spec.runs()
+    meta = out / "experiment.json"
+    if out.exists() and not resume and (meta.exists() or (out / "runs").exists()):
+        raise ConfigError(f"{out} already holds an experiment: pass --resume to continue it, or choose another --out")
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    for tmp in (out / "runs").rglob("*.tmp"):  # a write cut short by a crash
+        tmp.unlink()
+    todo, done = [], []
+    for run in runs:
+        path = out / run.relpath(spec)
+        if resume and path.exists():
+            stored = _stored_fingerprint(path)
+            if stored is None:  # unreadable: run it again
+                path.unlink()
+            elif stored != run_fingerprint(spec, run):
+                raise ConfigError(
+                    f"{path} was written by a different configuration of condition {run.condition!r} "
+                    f"(the spec changed since?); remove it, or write to another --out")
+            else:
+                done.append(run)
+                continue
+        todo.append(run)
+    _write_text(out / "spec.toml", spec.to_toml())
+    info = {"name": spec.name, "fingerprint": spec.fingerprint(), "spec": spec.path,
+            "runs": [{**r.to_dict(), "path": r.relpath(spec), "fingerprint": run_fingerprint(spec, r)} for r in runs],
+            "versions": versions()}
+    _write_text(meta, json.dumps(info, indent=2) + "\n")
+    return todo, done
+
+
+def _stored_fingerprint(path: Path) -> str | None:
+    import pyarrow.parquet as pq
+
+    try:
+        meta = pq.read_schema(path).metadata or {}
+        cfg = json.loads(meta.get(b"worminator.config", b"{}"))
+    except (OSError, ValueError):
+        return None
+    return cfg.get("experiment", {}).get("run_fingerprint")
+
+
+def _write_text(path: Path, text: str) -> None:
+    """Atomic text write (temporary file, then rename)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def execute(spec: ExperimentSpec, runs: Sequence[RunSpec], on_done: Callable[[RunSpec, Any], None], *,
+            workers: int | None = None, address: str | None = None) -> None:
+    """Run ``runs``, calling ``on_done(run, trajectories)`` in this process as each finishes.
+
+    workers=None and address=None: one after the other, in this process. workers=N: a local
+    Ray with N CPUs (``ray.init(num_cpus=N, include_dashboard=False)``); address: join that
+    Ray cluster (``"auto"``, ``"ray://host:10001"``); worminator must be installed on its nodes.
+    """
+    if workers is None and address is None:
+        for run in runs:
+            on_done(run, execute_run(spec, run))
+        return
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    _execute_ray(spec, runs, on_done, workers, address)
+
+
+def _execute_ray(spec, runs, on_done, workers, address) -> None:
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("distributed runs need Ray: pip install 'worminator[distributed]'") from None
+    started = False
+    if not ray.is_initialized():
+        if address is not None:
+            ray.init(address=address, logging_level="ERROR")
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, logging_level="ERROR")
+        started = True
+    pending: dict[Any, RunSpec] = {}
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_remote_run)
+        spec_ref = ray.put(spec)
+        pending = {task.remote(spec_ref, run): run for run in runs}
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                run = pending.pop(ref)
+                try:
+                    traj = ray.get(ref)
+                except ray.exceptions.RayTaskError as exc:
+                    cause = getattr(exc, "cause", None)
+                    if isinstance(cause, WorminatorError):
+                        raise cause from None
+                    raise
+                on_done(run, traj)
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        if started:
+            ray.shutdown()
+
+
+def run_experiment(spec: ExperimentSpec, out: str | Path, *, resume: bool = False, workers: int | None = None,
+                   address: str | None = None, progress: bool = False, analyse: bool = True) -> ExperimentResult:
+    """Run (or continue) every run of ``spec`` into ``out``, then analyse (tables, figures,
+    report). See the module docstring for the folder layout and the guarantees."""
+    t0 = time.perf_counter()
+    out = Path(out)
+    todo, done = _prepare(spec, out, resume)
+    result = ExperimentResult(spec=spec, out=out, runs=spec.runs(), reused=done)
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(result.runs), initial=len(done), unit="run", desc=spec.name)
+
+    def on_done(run: RunSpec, traj) -> None:
+        traj.save(out / run.relpath(spec))
+        result.ran.append(run)
+        if bar is not None:
+            bar.set_postfix_str(f"{run.condition} seed {run.replicate}", refresh=False)
+            bar.update(1)
+
+    try:
+        execute(spec, todo, on_done, workers=workers, address=address)
+    finally:
+        if bar is not None:
+            bar.close()
+    result.run_wall_s = time.perf_counter() - t0
+    if analyse:
+        from worminator.experiments.analysis import analyse_experiment
+
+        t1 = time.perf_counter()
+        result.outputs = analyse_experiment(spec, out)
+        result.analysis_wall_s = time.perf_counter() - t1
+    result.wall_s = time.perf_counter() - t0
+    return result

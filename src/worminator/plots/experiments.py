@@ -1,0 +1,133 @@
+"""Figures of an experiment's measures: speed per condition, radial occupancy, coverage."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from worminator.plots.trajectories import _pyplot
+
+
+def plot_metric_bars(conditions: Sequence[tuple[str, np.ndarray]], path_stem: str | Path, *, ylabel: str,
+                     title: str | None = None, reference: dict[str, tuple[float, float]] | None = None) -> list[Path]:
+    """One bar per condition (mean, SEM error bar) with each robot's value as a dot.
+
+    conditions: (label, per-robot values); NaN values are left out. reference: label ->
+    (value, sem) drawn as a hollow diamond with its error bar (e.g. the paper's values).
+    """
+    plt = _pyplot()
+    n = len(conditions)
+    fig, ax = plt.subplots(figsize=(max(4.0, 1.1 * n + 1.5), 4.2), layout="constrained")
+    rng = np.random.default_rng(0)  # jitter of the dots only
+    for k, (label, values) in enumerate(conditions):
+        v = np.asarray(values, np.float64)
+        v = v[~np.isnan(v)]
+        mean = v.mean() if v.size else np.nan
+        sem = v.std(ddof=1) / np.sqrt(v.size) if v.size > 1 else 0.0
+        ax.bar(k, mean, color="C0" if k == 0 else "C1", alpha=0.55, width=0.7)
+        ax.errorbar(k, mean, yerr=sem, color="k", capsize=4, lw=1.2)
+        ax.plot(k + rng.uniform(-0.18, 0.18, v.size), v, ".", color="k", ms=3, alpha=0.6)
+        if reference and label in reference:
+            rv, rs = reference[label]
+            ax.errorbar(k + 0.3, rv, yerr=rs, fmt="D", mfc="white", mec="C3", ecolor="C3", capsize=3,
+                        label="paper" if k == min(i for i, (lb, _) in enumerate(conditions) if lb in reference) else None)
+    ax.set_xticks(range(n), [c[0] for c in conditions], rotation=30, ha="right")
+    ax.set_ylabel(ylabel)
+    if title:
+        ax.set_title(title)
+    if reference:
+        ax.legend(frameon=False)
+    ax.spines[["top", "right"]].set_visible(False)
+    return _save(fig, path_stem)
+
+
+def plot_radial(edges_m: np.ndarray, conditions: Sequence[tuple[str, np.ndarray]], path_stem: str | Path, *,
+                wall_m: float | None = None, title: str | None = None) -> list[Path]:
+    """Radial occupancy: fraction of time per ring, mean over robots (band: SEM), per condition.
+
+    conditions: (label, occupancy (n_robots, n_bins)).
+    """
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 4.2), layout="constrained")
+    mids = 0.5 * (edges_m[1:] + edges_m[:-1])
+    for k, (label, occ) in enumerate(conditions):
+        occ = np.asarray(occ, np.float64)
+        mean = occ.mean(axis=0)
+        sem = occ.std(axis=0, ddof=1) / np.sqrt(occ.shape[0]) if occ.shape[0] > 1 else np.zeros_like(mean)
+        ax.plot(mids, mean, drawstyle="steps-mid", color=f"C{k % 10}", label=label)
+        ax.fill_between(mids, mean - sem, mean + sem, step="mid", color=f"C{k % 10}", alpha=0.2, lw=0)
+    if wall_m is not None:
+        ax.axvline(wall_m, color="0.3", ls="--", lw=1)
+        ax.text(wall_m, ax.get_ylim()[1], " wall", va="top", ha="left", color="0.3", fontsize=8)
+    ax.set_xlabel("distance from the start (m)")
+    ax.set_ylabel("fraction of time")
+    if title:
+        ax.set_title(title)
+    ax.legend(frameon=False, fontsize=8)
+    ax.spines[["top", "right"]].set_visible(False)
+    return _save(fig, path_stem)
+
+
+def plot_trajectory_panels(panels: Sequence[tuple[str, object]], arena, path_stem: str | Path, *,
+                           title: str | None = None, ncols: int = 2, contacts: bool = True) -> list[Path]:
+    """The paper's Figure 2 layout: one panel per condition, every robot's path in the arena.
+
+    panels: (title, Trajectories). Each robot has its own colour; the start is a black
+    cross; with ``contacts`` each barrier contact (touch onset) is a dot. Lighter than
+    :func:`worminator.plots.trajectories.plot_panels` for long runs: one line collection per
+    panel and one dot per contact rather than per touching tick.
+    """
+    from matplotlib.collections import LineCollection
+
+    from worminator.plots.trajectories import draw_arena
+
+    plt = _pyplot()
+    n = len(panels)
+    ncols = max(1, min(ncols, n))
+    nrows = int(np.ceil(n / ncols))
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 4.6 * nrows + (0.4 if title else 0)),
+                             squeeze=False, layout="constrained")
+    cmap = plt.get_cmap("tab10")
+    for ax, (panel_title, traj) in zip(axes.flat, panels, strict=False):
+        draw_arena(ax, arena)
+        x0 = traj.config.get("start_x_m", 0.0)
+        y0 = traj.config.get("start_y_m", 0.0)
+        paths, colours, dots = [], [], []
+        for b in range(traj.n_robots):
+            xy = np.column_stack([np.concatenate([[x0], traj.x_m[:, b]]), np.concatenate([[y0], traj.y_m[:, b]])])
+            paths.append(xy)
+            colours.append(cmap(b % 10))
+            if contacts:
+                sensed = np.flatnonzero(traj.ticked[:, b])
+                t = traj.touch[sensed, b]
+                if t.size:
+                    onset = np.concatenate([[t[0]], t[1:] & ~t[:-1]])
+                    dots.append((traj.x_m[sensed[onset], b], traj.y_m[sensed[onset], b], cmap(b % 10)))
+        ax.add_collection(LineCollection(paths, colors=colours, linewidths=0.7, alpha=0.9))
+        for x, y, c in dots:
+            ax.plot(x, y, "o", ms=2.5, color=c, mec="k", mew=0.3)
+        ax.plot([x0], [y0], "k+", ms=10, mew=2)
+        ax.set_title(panel_title)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    return _save(fig, path_stem)
+
+
+def _save(fig, path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
+    """Like trajectories.save_figure, without the tight bounding box (the layout is
+    constrained already; the tight box costs a second full draw per format)."""
+    path_stem = Path(path_stem)
+    path_stem.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    for fmt in formats:
+        p = path_stem.with_suffix(f".{fmt}")
+        fig.savefig(p, dpi=120)
+        out.append(p)
+    _pyplot().close(fig)
+    return out
