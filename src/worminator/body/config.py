@@ -204,15 +204,31 @@ def _dump_table(data: Mapping[str, Any], path: list[str], lines: list[str]) -> N
                 _dump_table(item, sub, lines)
 
 
+_BARE_KEY = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
+
+
 def _key(k: str) -> str:
-    if k and all(c.isalnum() or c in "_-" for c in k):
+    if k and all(c in _BARE_KEY for c in k):
         return k
     return _string(k)
 
 
 def _string(s: str) -> str:
-    esc = s.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\t", "\\t")
-    return f'"{esc}"'
+    out = []
+    for c in s:
+        if c == "\\":
+            out.append("\\\\")
+        elif c == '"':
+            out.append('\\"')
+        elif c == "\n":
+            out.append("\\n")
+        elif c == "\t":
+            out.append("\\t")
+        elif ord(c) < 0x20 or ord(c) == 0x7F:  # TOML forbids raw control characters
+            out.append(f"\\u{ord(c):04x}")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
 
 
 def _value(v: Any) -> str:
