@@ -83,7 +83,7 @@ class ClosedLoop:
         self.sim = Simulation(network, config.n_robots, seed=self._brain_seed,
                               random_initial_state=config.random_initial_state)
         self._ablations: dict[str, np.ndarray] = {}
-        self._pending: list[np.ndarray] = []
+        self._pending: np.ndarray | None = None  # (B, N) electrode stimulations not yet delivered
         self._record = self.sim.network.select(config.record_cells) if config.record_cells else None
         self.want_fired = False
         self.reset()
@@ -164,15 +164,17 @@ class ClosedLoop:
         self.motor_left = np.zeros(B, np.int64)
         self.motor_right = np.zeros(B, np.int64)
         self.fired = np.zeros((B, self.network.n_cells), bool)
+        self._pending = None
         self.n_ticks = 0
 
     def stimulate(self, cells, instances=None) -> None:
-        """Fire ``cells`` by electrode at the next tick (one-shot), in ``instances`` (None: all)."""
+        """Fire ``cells`` by electrode at each robot's next brain tick (one-shot), in
+        ``instances`` (None: all)."""
         idx = self.network.select(cells)
-        mask = np.zeros((self.n_robots, self.network.n_cells), bool)
         rows = slice(None) if instances is None else np.atleast_1d(instances)
-        mask[rows, idx] = True
-        self._pending.append(mask)
+        if self._pending is None:
+            self._pending = np.zeros((self.n_robots, self.network.n_cells), bool)
+        self._pending[rows, idx] = True
 
     def set_network(self, network: Network) -> None:
         """Swap in a perturbed network (same cells) live; brain states are kept."""
@@ -205,9 +207,12 @@ class ClosedLoop:
         ticked = ~w.busy
         outcome = w.sense(mask=ticked)
         fire = None
-        if self._pending:
-            fire = np.logical_or.reduce(self._pending)
-            self._pending.clear()
+        if self._pending is not None:
+            # a robot busy with its motor program does not tick: its stimulation waits
+            fire = self._pending & ticked[:, None]
+            self._pending[ticked] = False
+            if not self._pending.any():
+                self._pending = None
         choice = outcome
         if electrodes is not None:
             electrodes = np.asarray(electrodes, bool)

@@ -138,7 +138,7 @@ def check_headroom(values: np.ndarray, dtype) -> None:
 # ----------------------------------------------------------------------------------------
 
 
-@nb.njit(cache=True, boundscheck=False)
+@nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_busbice_range(
     b_lo,
     b_hi,
@@ -282,7 +282,13 @@ register_model(BusbiceModel())
 LANE_BLOCK = 64
 
 
-@nb.njit(cache=True, boundscheck=False)
+@nb.njit(cache=True, inline="always")
+def n_lane_blocks(n_instances):
+    """Blocks of LANE_BLOCK instances covering ``n_instances``."""
+    return (n_instances + LANE_BLOCK - 1) // LANE_BLOCK
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_busbice_lanes_range(
     blk_lo,
     blk_hi,
@@ -458,13 +464,17 @@ def _run_busbice_lanes_range(
         accT[:, b0:b1] = a
 
 
-@nb.njit(cache=True, parallel=True)
-def run_busbice(acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
-    """Event-driven busbice over instance rows. Work is split over threads; see ``_run_busbice_range``."""
+def run_busbice(acc, *args):
+    """Event-driven busbice over instance rows, split over threads (see run_busbice_lanes)."""
     n = acc.shape[0]
-    n_chunks = min(n, nb.get_num_threads())
-    for k in nb.prange(n_chunks):
-        _run_busbice_range(k * n // n_chunks, (k + 1) * n // n_chunks, acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+    k = min(n, nb.get_num_threads())
+    if k <= 1:
+        _run_busbice_range(0, n, acc, *args)
+        return
+    pool = _thread_pool()
+    futures = [pool.submit(_run_busbice_range, c * n // k, (c + 1) * n // k, acc, *args) for c in range(k)]
+    for f in futures:
+        f.result()
 
 
 @nb.njit(cache=True)
@@ -473,16 +483,37 @@ def run_busbice_serial(acc, threshold, can_fire, indptr, post, weight, synchrono
     _run_busbice_range(0, acc.shape[0], acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
 
 
-@nb.njit(cache=True, parallel=True)
-def run_busbice_lanes(accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
-    """Lane-parallel busbice over blocks of LANE_BLOCK instances. Work is split over threads; see ``_run_busbice_lanes_range``."""
-    n = (accT.shape[1] + LANE_BLOCK - 1) // LANE_BLOCK
-    n_chunks = min(n, nb.get_num_threads())
-    for k in nb.prange(n_chunks):
-        _run_busbice_lanes_range(k * n // n_chunks, (k + 1) * n // n_chunks, accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+def run_busbice_lanes(accT, *args):
+    """Lane-parallel busbice over blocks of LANE_BLOCK instances, blocks split over threads.
+
+    Python threads over the GIL-free block kernel rather than numba's ``parallel=True``:
+    numba cannot cache a parallel function that calls this kernel ("dynamic globals"), and
+    recompiling it costs 10-20 s in every new process.
+    """
+    n = int(n_lane_blocks(accT.shape[1]))
+    k = min(n, nb.get_num_threads())
+    if k <= 1:
+        _run_busbice_lanes_range(0, n, accT, *args)
+        return
+    pool = _thread_pool()
+    futures = [pool.submit(_run_busbice_lanes_range, c * n // k, (c + 1) * n // k, accT, *args) for c in range(k)]
+    for f in futures:
+        f.result()
+
+
+_POOL = None
+
+
+def _thread_pool():
+    global _POOL
+    if _POOL is None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        _POOL = ThreadPoolExecutor(max_workers=max(1, nb.get_num_threads()), thread_name_prefix="busbice")
+    return _POOL
 
 
 @nb.njit(cache=True)
 def run_busbice_lanes_serial(accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
     """Lane-parallel busbice over blocks of LANE_BLOCK instances. On the calling thread (no thread start-up cost: small batches, one tick)."""
-    _run_busbice_lanes_range(0, (accT.shape[1] + LANE_BLOCK - 1) // LANE_BLOCK, accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+    _run_busbice_lanes_range(0, n_lane_blocks(accT.shape[1]), accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
