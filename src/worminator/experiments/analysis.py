@@ -288,17 +288,22 @@ def _claim_row(cl: dict, data: _Data, spec: ExperimentSpec) -> dict[str, Any]:
     row = {"text": cl["text"], "test": test, "metric": metric, "source": cl.get("source", "")}
     if test in ("zero", "nonzero"):
         v = vals[cl["condition"]][metric]
-        v = v[~np.isnan(v)]
+        keep = ~np.isnan(v)
+        of = "robots"
+        if cl.get("given"):  # only robots where the claim can apply (e.g. that touched the barrier)
+            keep &= vals[cl["condition"]][cl["given"]] > 0
+            of = f"robots with {cl['given']} > 0"
+        v = v[keep]
         row["condition"] = cl["condition"]
         nz = int(np.count_nonzero(v))
         if not v.size:
-            verdict, evidence = "not testable", f"no robot of {cl['condition']} has a value (e.g. no contact at all)"
+            verdict, evidence = "not testable", f"no robot of {cl['condition']} qualifies ({of}: none)"
         elif test == "zero":
             verdict = "supported" if nz == 0 else "not supported"
-            evidence = f"{metric} is 0 for {v.size - nz} of {v.size} robots (mean {_fmt(float(v.mean()))})"
+            evidence = f"{metric} is 0 for {v.size - nz} of {v.size} {of} (mean {_fmt(float(v.mean()))})"
         else:
             verdict = "supported" if nz == v.size else ("partly" if nz else "not supported")
-            evidence = f"{metric} is above 0 for {nz} of {v.size} robots (mean {_fmt(float(v.mean()))})"
+            evidence = f"{metric} is above 0 for {nz} of {v.size} {of} (mean {_fmt(float(v.mean()))})"
     elif test in ("less", "greater"):
         r = M.compare(vals[cl["than"]][metric], vals[cl["condition"]][metric], seed=_seed_for(spec, "claim", cl["text"]),
                       n_boot=spec.analysis.bootstrap, confidence=spec.analysis.confidence)

@@ -532,11 +532,19 @@ def _figure(f, where: str, names: list[str], conditions: list[Condition]) -> Fig
                       columns=_int(f.get("columns", 2), f"{where}: columns", 1))
 
 
+def _metric(v, where: str) -> str:
+    from worminator.experiments.metrics import BEHAVIOUR_METRICS
+
+    if v not in BEHAVIOUR_METRICS:
+        raise ConfigError(f"{where}: unknown metric {v!r}; metrics: {', '.join(BEHAVIOUR_METRICS)}")
+    return v
+
+
 def _reference(r, where: str, names: list[str]) -> dict[str, Any]:
     _check_keys(r, ("condition", "metric", "value", "sem", "source", "note"), where)
     if r.get("condition") not in names:
         raise ConfigError(f"{where}: no condition {r.get('condition')!r}")
-    _str(r.get("metric"), f"{where}: metric")
+    _metric(r.get("metric"), f"{where}: metric")
     v = r.get("value")
     if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
         raise ConfigError(f"{where}: value must be a number, got {v!r}")
@@ -546,9 +554,13 @@ def _reference(r, where: str, names: list[str]) -> dict[str, Any]:
 
 
 def _claim(c, where: str, names: list[str]) -> dict[str, Any]:
-    _check_keys(c, ("text", "test", "metric", "condition", "than", "conditions", "source"), where)
+    _check_keys(c, ("text", "test", "metric", "condition", "than", "conditions", "given", "source"), where)
+    if "given" in c and c.get("test") not in ("zero", "nonzero"):
+        raise ConfigError(f"{where}: given applies to the zero and nonzero tests only")
     _str(c.get("text"), f"{where}: text")
-    _str(c.get("metric"), f"{where}: metric")
+    _metric(c.get("metric"), f"{where}: metric")
+    if "given" in c:
+        _metric(c["given"], f"{where}: given")
     test = c.get("test")
     if test not in CLAIM_TESTS:
         raise ConfigError(f"{where}: test {test!r}; expected one of {', '.join(CLAIM_TESTS)}")
