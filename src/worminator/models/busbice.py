@@ -21,9 +21,13 @@ from typing import Any, ClassVar
 
 import numba as nb
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from worminator.errors import ConfigError, SimulationError
 from worminator.models.base import NeuronModel, per_cell, register_model
+from worminator.models.electrode_sets import electrode_set
 
 #: Name prefixes of the cells the original program never lets fire.
 MUSCLE_PREFIXES = ("MVU", "MVL", "MDL", "MVR", "MDR")
@@ -172,7 +176,6 @@ def _run_busbice_range(
 ):
     n_ticks = active.shape[0]
     n_inst, n_cells = acc.shape
-    use_inst = inst_ptr.shape[0] > 1
     for b in range(b_lo, b_hi):
         a = acc[b]
         fired = np.zeros(n_cells, dtype=np.bool_)
@@ -211,24 +214,9 @@ def _run_busbice_range(
                 break
             # 2. electrode-fired cells deliver to cells that did not fire (S is a set: a cell
             #    named twice in one tick counts once).
-            n_stim = 0
-            for k in range(shared_ptr[t], shared_ptr[t + 1]):
-                s = shared_cell[k]
-                if not stim_mark[s]:
-                    stim_mark[s] = True
-                    stim_list[n_stim] = s
-                    n_stim += 1
-            if use_inst:
-                q = t * n_inst + b
-                for k in range(inst_ptr[q], inst_ptr[q + 1]):
-                    s = inst_cell[k]
-                    if not stim_mark[s]:
-                        stim_mark[s] = True
-                        stim_list[n_stim] = s
-                        n_stim += 1
+            n_stim = electrode_set(t, b, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, stim_mark, stim_list)
             for k in range(n_stim):
                 s = stim_list[k]
-                stim_mark[s] = False
                 for e in range(indptr[s], indptr[s + 1]):
                     i = post[e]
                     if not fired[i]:
@@ -272,14 +260,23 @@ register_model(BusbiceModel())
 # Lane-parallel kernel for large batches: the same rule, SIMD across instances.
 #
 # State is stored cells-major, instances innermost (``accT``: (N, B) C-contiguous; the
-# Simulation exposes it as an (B, N) view). Each cell pulls from its in-edges (CSC by post,
-# pre sorted so in-edges from earlier and later cells form two runs) with a 0/-1 fired mask:
-# ``sum += w & mask`` vectorises over a block of instances, which beats event-driven scatter
-# once a block is wide enough for SIMD (many more edges per instance, but 16 lanes at once
-# and no unpredictable branches). Blocks of instances are independent and run in parallel.
+# Simulation exposes it as an (B, N) view). A block of LANE_BLOCK = 64 instances is one
+# SIMD row per cell; which lanes fired is one 64-bit mask per cell. Each cell pulls from its
+# in-edges (CSC by post, pre sorted so in-edges from earlier and later cells form two runs):
+# per in-edge, one masked vector add of the weight (``acc += w where fired[pre]``: AVX-512
+# ``vpaddw {k}``), the accumulators held in registers, in 16-bit lanes when the network's
+# in-weights allow (|sum of in-weights| + |electrode input| < 2**15, checked per call), so
+# a 64-lane row is two 512-bit registers. The vector code is emitted directly as LLVM IR
+# (numba intrinsics below): written as numba loops, every row access needs a run-time
+# aliasing check, which cost more than the arithmetic. Blocks are independent.
 # ----------------------------------------------------------------------------------------
 
-LANE_BLOCK = 64
+LANE_BLOCK = 64  # lanes per block: the width of the fired bit masks (int64)
+
+_I1 = ir.IntType(1)
+_I32 = ir.IntType(32)
+_I64 = ir.IntType(64)
+_MASK = ir.VectorType(_I1, LANE_BLOCK)
 
 
 @nb.njit(cache=True, inline="always")
@@ -288,21 +285,206 @@ def n_lane_blocks(n_instances):
     return (n_instances + LANE_BLOCK - 1) // LANE_BLOCK
 
 
+def _lanes(context, dtype):
+    """The LLVM vector type of one block row of ``dtype``."""
+    return ir.VectorType(context.get_data_type(dtype), LANE_BLOCK)
+
+
+def _row_ptr(builder, ary, row, vty):
+    """Pointer to row ``row`` of the 2D array ``ary`` as a ``vty`` vector."""
+    stride = cgutils.unpack_tuple(builder, ary.strides)[0]
+    base = builder.bitcast(ary.data, ir.IntType(8).as_pointer())
+    return builder.bitcast(builder.gep(base, [builder.mul(row, stride)]), vty.as_pointer())
+
+
+def _vload(builder, ptr):
+    return builder.load(ptr, align=ptr.type.pointee.element.width // 8)
+
+
+def _vstore(builder, value, ptr):
+    builder.store(value, ptr, align=value.type.element.width // 8)
+
+
+def _splat(builder, value, vty):
+    v = builder.insert_element(ir.Constant(vty, ir.Undefined), value, ir.Constant(_I32, 0))
+    return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined),
+                                  ir.Constant(ir.VectorType(_I32, LANE_BLOCK), [0] * LANE_BLOCK))
+
+
+def _zeros(vty):
+    return ir.Constant(vty, [0] * LANE_BLOCK)
+
+
+def _bits(builder, mask):
+    """int64 lane bits -> <64 x i1> (bit l is lane l)."""
+    return builder.bitcast(mask, _MASK)
+
+
+def _pull(builder, start, fired_a, pre_a, w_a, lo, hi):
+    """start + sum over k in lo..hi-1 of w[k] in the lanes where pre[k] fired."""
+    vty = start.type
+    slot = cgutils.alloca_once(builder, vty)  # promoted to registers by LLVM
+    builder.store(start, slot)
+    with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
+        k = builder.add(lo, loop.index)
+        j = builder.load(builder.gep(pre_a.data, [k]))
+        w = builder.load(builder.gep(w_a.data, [k]))
+        m = _bits(builder, builder.load(builder.gep(fired_a.data, [j])))
+        add = builder.select(m, _splat(builder, w, vty), _zeros(vty))
+        builder.store(builder.add(builder.load(slot), add), slot)
+    return builder.load(slot)
+
+
+@intrinsic
+def _lanes_threshold(typingctx, a, fired, active, i, threshold, can_fire, headroom):
+    """fired[i] = bits of the active lanes with |a[i]| > threshold (none unless can_fire).
+    Returns 1 if some lane has |a[i]| > headroom (compared unsigned: |min| counts), else 0."""
+    sig = types.int64(a, fired, active, i, threshold, can_fire, headroom)
+
+    def codegen(context, builder, sig, args):
+        a_a = context.make_array(sig.args[0])(context, builder, args[0])
+        f_a = context.make_array(sig.args[1])(context, builder, args[1])
+        sv = _lanes(context, sig.args[0].dtype)
+        thr = context.cast(builder, args[4], sig.args[4], sig.args[0].dtype)
+        hr = context.cast(builder, args[6], sig.args[6], sig.args[0].dtype)
+        v = _vload(builder, _row_ptr(builder, a_a, args[3], sv))
+        av = builder.select(builder.icmp_signed("<", v, _zeros(sv)), builder.sub(_zeros(sv), v), v)
+        fl = builder.and_(builder.icmp_signed(">", av, _splat(builder, thr, sv)), _bits(builder, args[2]))
+        fl = builder.and_(fl, _splat(builder, args[5], _MASK))
+        builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [args[3]]))
+        bad = builder.bitcast(builder.icmp_unsigned(">", av, _splat(builder, hr, sv)), _I64)
+        return builder.zext(builder.icmp_unsigned("!=", bad, ir.Constant(_I64, 0)), _I64)
+
+    return sig, codegen
+
+
+@intrinsic
+def _lanes_update(typingctx, a, fired, stim, active, in_pre, in_w, lo, split, hi, i, synchronous):
+    """a[i] in the active lanes: fired lanes keep the input from later cells (in-edges
+    split..hi; all in-edges when synchronous), the others add every fired in-edge and the
+    electrode input stim[i]. Sums in in_w's dtype, widened to a's."""
+    sig = types.void(a, fired, stim, active, in_pre, in_w, lo, split, hi, i, synchronous)
+
+    def codegen(context, builder, sig, args):
+        a_a = context.make_array(sig.args[0])(context, builder, args[0])
+        f_a = context.make_array(sig.args[1])(context, builder, args[1])
+        s_a = context.make_array(sig.args[2])(context, builder, args[2])
+        pre_a = context.make_array(sig.args[4])(context, builder, args[4])
+        w_a = context.make_array(sig.args[5])(context, builder, args[5])
+        lo, split, hi, i, sync = args[6:11]
+        sv = _lanes(context, sig.args[0].dtype)
+        pv = _lanes(context, sig.args[2].dtype)
+        late = _pull(builder, _zeros(pv), f_a, pre_a, w_a, split, hi)
+        total = _pull(builder, late, f_a, pre_a, w_a, lo, split)
+        kept = builder.select(sync, total, late)
+        inp = builder.add(total, _vload(builder, _row_ptr(builder, s_a, i, pv)))
+        if sv.element.width > pv.element.width:
+            kept, inp = builder.sext(kept, sv), builder.sext(inp, sv)
+        p = _row_ptr(builder, a_a, i, sv)
+        old = _vload(builder, p)
+        fi = _bits(builder, builder.load(builder.gep(f_a.data, [i])))
+        new = builder.select(fi, kept, builder.add(old, inp))
+        _vstore(builder, builder.select(_bits(builder, args[3]), new, old), p)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lanes_push(typingctx, stim, lanes, out_post, out_w, lo, hi):
+    """stim[out_post[k]] += out_w[k] in the lanes set in ``lanes``, k in lo..hi-1."""
+    sig = types.void(stim, lanes, out_post, out_w, lo, hi)
+
+    def codegen(context, builder, sig, args):
+        s_a = context.make_array(sig.args[0])(context, builder, args[0])
+        post_a = context.make_array(sig.args[2])(context, builder, args[2])
+        w_a = context.make_array(sig.args[3])(context, builder, args[3])
+        pv = _lanes(context, sig.args[0].dtype)
+        m = _bits(builder, args[1])
+        lo, hi = args[4], args[5]
+        with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
+            k = builder.add(lo, loop.index)
+            w = context.cast(builder, builder.load(builder.gep(w_a.data, [k])), sig.args[3].dtype, sig.args[0].dtype)
+            p = _row_ptr(builder, s_a, builder.load(builder.gep(post_a.data, [k])), pv)
+            _vstore(builder, builder.add(_vload(builder, p), builder.select(m, _splat(builder, w, pv), _zeros(pv))), p)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lanes_clear(typingctx, stim, out_post, lo, hi):
+    """stim[out_post[k]] = 0, k in lo..hi-1."""
+    sig = types.void(stim, out_post, lo, hi)
+
+    def codegen(context, builder, sig, args):
+        s_a = context.make_array(sig.args[0])(context, builder, args[0])
+        post_a = context.make_array(sig.args[1])(context, builder, args[1])
+        pv = _lanes(context, sig.args[0].dtype)
+        with cgutils.for_range(builder, builder.sub(args[3], args[2])) as loop:
+            r = builder.load(builder.gep(post_a.data, [builder.add(args[2], loop.index)]))
+            _vstore(builder, _zeros(pv), _row_ptr(builder, s_a, r, pv))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lanes_sum(typingctx, a, rows, out):
+    """out[:] = sum over r in rows of a[r] (per lane, in out's dtype)."""
+    sig = types.void(a, rows, out)
+
+    def codegen(context, builder, sig, args):
+        a_a = context.make_array(sig.args[0])(context, builder, args[0])
+        r_a = context.make_array(sig.args[1])(context, builder, args[1])
+        o_a = context.make_array(sig.args[2])(context, builder, args[2])
+        sv = _lanes(context, sig.args[0].dtype)
+        ov = _lanes(context, sig.args[2].dtype)
+        slot = cgutils.alloca_once(builder, ov)
+        builder.store(_zeros(ov), slot)
+        with cgutils.for_range(builder, cgutils.unpack_tuple(builder, r_a.shape)[0]) as loop:
+            v = _vload(builder, _row_ptr(builder, a_a, builder.load(builder.gep(r_a.data, [loop.index])), sv))
+            if ov.element.width > sv.element.width:
+                v = builder.sext(v, ov)
+            builder.store(builder.add(builder.load(slot), v), slot)
+        _vstore(builder, builder.load(slot), builder.bitcast(o_a.data, ov.as_pointer()))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lanes_reset(typingctx, a, rows, active):
+    """a[r] = 0 in the active lanes, for r in rows."""
+    sig = types.void(a, rows, active)
+
+    def codegen(context, builder, sig, args):
+        a_a = context.make_array(sig.args[0])(context, builder, args[0])
+        r_a = context.make_array(sig.args[1])(context, builder, args[1])
+        sv = _lanes(context, sig.args[0].dtype)
+        on = _bits(builder, args[2])
+        with cgutils.for_range(builder, cgutils.unpack_tuple(builder, r_a.shape)[0]) as loop:
+            p = _row_ptr(builder, a_a, builder.load(builder.gep(r_a.data, [loop.index])), sv)
+            _vstore(builder, builder.select(on, _zeros(sv), _vload(builder, p)), p)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_busbice_lanes_range(
     blk_lo,
     blk_hi,
-
     accT,  # (N, B) int32/int64, updated in place
     threshold,  # (N,) int64
     can_fire,  # (N,) bool
     in_ptr,  # (N+1,) int64 CSC by post
     in_pre,  # (E,) int64, sorted within each cell
-    in_w,  # (E,) same dtype as accT
+    in_w,  # (E,) integer weights
     in_split,  # (N,) int64: first in-edge whose pre > cell (later in update order)
     out_ptr,  # (N+1,) CSR by pre (for electrode pushes)
     out_post,  # (E,) int64
-    out_w,  # (E,) same dtype as accT
+    out_w,  # (E,) integer weights
     synchronous,
     left,
     right,
@@ -324,144 +506,144 @@ def _run_busbice_lanes_range(
     motor,  # (T, B, 2) int64
     overflow,  # (n_blocks, 3) out: tick, cell, instance (tick -1 if none)
 ):
+    """Blocks blk_lo..blk_hi-1 of LANE_BLOCK instances, all ticks (see the section comment).
+
+    Sums run in 16 bits when every cell's |in-weights| sum to less than 2**14 (so that
+    network input plus electrode input stays below 2**15), else in the weights' dtype.
+    """
+    n_cells = in_ptr.shape[0] - 1
+    widest = 0
+    for i in range(n_cells):
+        s = 0
+        for k in range(in_ptr[i], in_ptr[i + 1]):
+            w = in_w[k]
+            s += w if w >= 0 else -w
+        widest = max(widest, s)
+    if 2 * widest < 32768:
+        _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16), in_split,
+                      out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells, active,
+                      shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
+                      clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+    else:
+        _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_w.astype(accT.dtype), in_split,
+                      out_ptr, out_post, out_w.astype(accT.dtype), synchronous, left, right, reset_cells, active,
+                      shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
+                      clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w,
+                  synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
+                  inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
+                  rec_fired, motor, overflow):
     n_cells, n_inst = accT.shape
     n_ticks = active.shape[0]
-    n_blocks = (n_inst + LANE_BLOCK - 1) // LANE_BLOCK
     use_inst = inst_ptr.shape[0] > 1
-    zero = accT.dtype.type(0)
+    one = np.int64(1)
+    # thresholds and headroom clipped into the state's range (same comparisons on |a|)
+    top = np.iinfo(accT.dtype).max
+    thr = np.empty(n_cells, dtype=accT.dtype)
+    for i in range(n_cells):
+        x = min(threshold[i], top)
+        thr[i] = max(x, -top)
+    room = max(min(headroom, top), 0)
     for blk in range(blk_lo, blk_hi):
         b0 = blk * LANE_BLOCK
-        b1 = min(n_inst, b0 + LANE_BLOCK)
-        L = b1 - b0
-        a = np.ascontiguousarray(accT[:, b0:b1])  # contiguous lanes vectorise; written back below
-        f = np.zeros((n_cells, L), dtype=accT.dtype)  # 0 or -1 (all bits set)
-        e = np.zeros((n_cells, L), dtype=accT.dtype)  # electrode-fired mask
-        stim = np.zeros((n_cells, L), dtype=accT.dtype)
-        early = np.zeros(L, dtype=accT.dtype)
-        late = np.zeros(L, dtype=accT.dtype)
-        act = np.zeros(L, dtype=accT.dtype)
+        n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
+        # block state: padding lanes stay inactive (and zero)
+        a = np.zeros((n_cells, LANE_BLOCK), dtype=accT.dtype)
+        for i in range(n_cells):
+            for l in range(n_lanes):
+                a[i, l] = accT[i, b0 + l]
+        fired = np.zeros(n_cells, dtype=np.int64)  # lane bits
+        electrode = np.zeros(n_cells, dtype=np.int64)  # lane bits of electrode-fired cells
+        stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
+        total_l = np.zeros(LANE_BLOCK, dtype=np.int64)
+        total_r = np.zeros(LANE_BLOCK, dtype=np.int64)
         marked = np.zeros(n_cells, dtype=np.bool_)
-        any_fired = np.zeros(n_cells, dtype=np.bool_)
         union = np.empty(n_cells, dtype=np.int64)
         overflow[blk, 0] = -1
         for t in range(n_ticks):
-            for l in range(L):
-                act[l] = -1 if active[t, b0 + l] else 0
+            act = np.int64(0)
+            for l in range(n_lanes):
+                if active[t, b0 + l]:
+                    act |= one << l
             for k in range(inject_ptr[t], inject_ptr[t + 1]):
                 c = inject_cell[k]
-                for l in range(L):
-                    a[c, l] += inject_value[k] & act[l]
+                for l in range(n_lanes):
+                    if (act >> l) & 1:
+                        a[c, l] += inject_value[k]
             for k in range(clamp_cell.shape[0]):
-                for l in range(L):
+                for l in range(LANE_BLOCK):
                     a[clamp_cell[k], l] = clamp_value[k]
-            # 1. fired masks and the overflow guard
-            bad = False
+            # 1. fired lanes of every cell, and the overflow guard
+            bad = headroom < 0
             for i in range(n_cells):
-                thr = threshold[i]
-                cf = can_fire[i]
-                anyf = zero
-                for l in range(L):
-                    v = a[i, l]
-                    av = v if v >= 0 else -v
-                    bad |= av > headroom
-                    fl = -1 if (cf and av > thr) else 0
-                    f[i, l] = fl
-                    anyf |= fl
-                any_fired[i] = anyf != 0
+                bad |= _lanes_threshold(a, fired, act, i, thr[i], can_fire[i], room) != 0
             if bad:
                 for i in range(n_cells):
-                    for l in range(L):
+                    for l in range(n_lanes):
                         v = a[i, l]
                         if (v if v >= 0 else -v) > headroom and overflow[blk, 0] < 0:
                             overflow[blk, 0] = t
                             overflow[blk, 1] = i
                             overflow[blk, 2] = b0 + l
                 break
-            # 2. electrode input: push from the union of electrode-fired cells of the block
+            # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
+            #    then one masked push of its out-weights
             n_union = 0
             for k in range(shared_ptr[t], shared_ptr[t + 1]):
                 s = shared_cell[k]
-                for l in range(L):
-                    e[s, l] = -1
                 if not marked[s]:
                     marked[s] = True
                     union[n_union] = s
                     n_union += 1
+                electrode[s] = act
             if use_inst:
-                for l in range(L):
+                for l in range(n_lanes):
+                    if (act >> l) & 1 == 0:
+                        continue
                     q = t * n_inst + b0 + l
                     for k in range(inst_ptr[q], inst_ptr[q + 1]):
                         s = inst_cell[k]
-                        e[s, l] = -1
                         if not marked[s]:
                             marked[s] = True
                             union[n_union] = s
                             n_union += 1
+                        electrode[s] |= one << l
             for u in range(n_union):
                 s = union[u]
-                for k in range(out_ptr[s], out_ptr[s + 1]):
-                    i = out_post[k]
-                    w = out_w[k]
-                    for l in range(L):
-                        stim[i, l] += w & e[s, l]
-            # 3. each cell pulls from its in-edges (earlier cells, then later cells)
+                _lanes_push(stim, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
+            # 3. every cell pulls from its fired in-edges and updates
             for i in range(n_cells):
-                for l in range(L):
-                    early[l] = zero
-                    late[l] = zero
-                # (an in-edge whose pre fired in no lane of the block adds nothing: skip it)
-                for k in range(in_ptr[i], in_split[i]):
-                    j = in_pre[k]
-                    if any_fired[j]:
-                        w = in_w[k]
-                        for l in range(L):
-                            early[l] += w & f[j, l]
-                for k in range(in_split[i], in_ptr[i + 1]):
-                    j = in_pre[k]
-                    if any_fired[j]:
-                        w = in_w[k]
-                        for l in range(L):
-                            late[l] += w & f[j, l]
-                for l in range(L):
-                    fi = f[i, l]
-                    old = a[i, l]
-                    kept = (late[l] + (early[l] & fi)) if synchronous else late[l]
-                    new = (kept & fi) | ((old + early[l] + late[l] + stim[i, l]) & ~fi)
-                    a[i, l] = (new & act[l]) | (old & ~act[l])
+                _lanes_update(a, fired, stim, act, in_pre, in_w, in_ptr[i], in_split[i], in_ptr[i + 1], i, synchronous)
             for u in range(n_union):
                 s = union[u]
                 marked[s] = False
-                for l in range(L):
-                    e[s, l] = zero
-                for k in range(out_ptr[s], out_ptr[s + 1]):
-                    i = out_post[k]
-                    for l in range(L):
-                        stim[i, l] = zero
+                electrode[s] = 0
+                _lanes_clear(stim, out_post, out_ptr[s], out_ptr[s + 1])
             for k in range(clamp_cell.shape[0]):
-                for l in range(L):
+                for l in range(LANE_BLOCK):
                     a[clamp_cell[k], l] = clamp_value[k]
             # 4. motor readout and reset
-            for l in range(L):
-                total_l = 0
-                total_r = 0
-                for k in range(left.shape[0]):
-                    total_l += a[left[k], l]
-                for k in range(right.shape[0]):
-                    total_r += a[right[k], l]
-                motor[t, b0 + l, 0] = total_l & act[l]
-                motor[t, b0 + l, 1] = total_r & act[l]
-            for k in range(reset_cells.shape[0]):
-                for l in range(L):
-                    a[reset_cells[k], l] = a[reset_cells[k], l] & ~act[l]
+            _lanes_sum(a, left, total_l)
+            _lanes_sum(a, right, total_r)
+            for l in range(n_lanes):
+                on = (act >> l) & 1
+                motor[t, b0 + l, 0] = total_l[l] if on else 0
+                motor[t, b0 + l, 1] = total_r[l] if on else 0
+            _lanes_reset(a, reset_cells, act)
             if rec_state.shape[0] > 0:
-                for l in range(L):
+                for l in range(n_lanes):
                     for r in range(rec_cells.shape[0]):
                         rec_state[t, b0 + l, r] = a[rec_cells[r], l]
             if rec_fired.shape[0] > 0:
-                for l in range(L):
+                for l in range(n_lanes):
                     for i in range(n_cells):
-                        rec_fired[t, b0 + l, i] = f[i, l] != 0 and act[l] != 0
-        accT[:, b0:b1] = a
+                        rec_fired[t, b0 + l, i] = (fired[i] >> l) & 1
+        for i in range(n_cells):
+            for l in range(n_lanes):
+                accT[i, b0 + l] = a[i, l]
 
 
 def run_busbice(acc, *args):

@@ -25,6 +25,7 @@ import numpy as np
 
 from worminator.errors import ConfigError
 from worminator.models.base import NeuronModel, per_cell, register_model
+from worminator.models.electrode_sets import electrode_set
 
 
 class LIFParams:
@@ -135,7 +136,6 @@ def run_lif(
     """Fused multi-tick LIF for networks that are entirely lif (see module docstring)."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
-    use_inst = inst_ptr.shape[0] > 1
     for b in nb.prange(n_inst):
         vb = v[b]
         fired_list = np.empty(n_cells, dtype=np.int64)
@@ -158,24 +158,9 @@ def run_lif(
                 for e in range(indptr[j], indptr[j + 1]):
                     vb[post[e]] += weight_scale[post[e]] * weight[e]
             # electrode-fired cells deliver too (a set: a cell named twice counts once)
-            n_stim = 0
-            for k in range(shared_ptr[t], shared_ptr[t + 1]):
-                s = shared_cell[k]
-                if not stim_mark[s]:
-                    stim_mark[s] = True
-                    stim_list[n_stim] = s
-                    n_stim += 1
-            if use_inst:
-                q = t * n_inst + b
-                for k in range(inst_ptr[q], inst_ptr[q + 1]):
-                    s = inst_cell[k]
-                    if not stim_mark[s]:
-                        stim_mark[s] = True
-                        stim_list[n_stim] = s
-                        n_stim += 1
+            n_stim = electrode_set(t, b, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, stim_mark, stim_list)
             for k in range(n_stim):
                 s = stim_list[k]
-                stim_mark[s] = False
                 for e in range(indptr[s], indptr[s + 1]):
                     vb[post[e]] += weight_scale[post[e]] * weight[e]
             for k in range(n_fired):
