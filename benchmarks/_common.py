@@ -1,0 +1,103 @@
+"""Shared helpers of the benchmarks: machine description, timing, random electrode schedules."""
+
+from __future__ import annotations
+
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+#: Busbice's sensory sets: nose touch and food (shared/reference/busbice2014/README.md).
+TOUCH = ("FLPR", "FLPL", "ASHL", "ASHR", "IL1VL", "IL1VR", "OLQDL", "OLQDR", "OLQVR", "OLQVL")
+FOOD = ("ADFL", "ADFR", "ASGR", "ASGL", "ASIL", "ASIR", "ASJR", "ASJL")
+
+REFERENCE_GRAPH = Path(__file__).resolve().parents[1] / ".." / "shared" / "reference" / "busbice2014" / "busbice2014.graphml"
+
+
+def load_connectome(source: str = "celegans"):
+    """The connectome to benchmark on; falls back to the Busbice 2014 graph if loading fails."""
+    from worminator.connectome import load
+
+    try:
+        return load(source), source
+    except Exception as exc:  # noqa: BLE001 - any failure: fall back, and say so
+        for path in (REFERENCE_GRAPH, Path("/work/shared/reference/busbice2014/busbice2014.graphml")):
+            if path.exists():
+                print(f"# loading {source!r} failed ({exc}); using {path}")
+                return load(path), str(path)
+        raise
+
+
+def load_average() -> str:
+    try:
+        return " ".join(Path("/proc/loadavg").read_text().split()[:3])
+    except OSError:
+        return "n/a"
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def machine_line() -> str:
+    import numba
+
+    return (f"machine: {cpu_model()}, {os.cpu_count()} cores; numba {numba.__version__} with "
+            f"{numba.get_num_threads()} threads ({numba.config.THREADING_LAYER} layer); numpy {np.__version__}; "
+            f"python {platform.python_version()}; load average {load_average()}")
+
+
+class Timer:
+    """Wall-clock samples of repeated calls: best and median."""
+
+    def __init__(self) -> None:
+        self.samples: list[float] = []
+
+    def __enter__(self):
+        self._t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.samples.append(time.perf_counter() - self._t0)
+
+    @property
+    def best(self) -> float:
+        return min(self.samples)
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.samples)
+
+
+def random_choices(rng: np.random.Generator, n_ticks: int, n_instances: int, p_touch: float) -> np.ndarray:
+    """(n_ticks, n_instances) bool: True = touch set this tick, False = food set."""
+    return rng.random((n_ticks, n_instances)) < p_touch
+
+
+def schedule_from_choices(choices: np.ndarray, touch: np.ndarray, food: np.ndarray, tick0: int = 0):
+    """A per-instance Schedule: instance b fires ``touch`` at tick t if choices[t, b], else
+    ``food``. Events come ordered by (tick, instance), as a closed loop produces them."""
+    from worminator.engine import Schedule
+
+    n_ticks, n_instances = choices.shape
+    sizes = np.where(choices, touch.size, food.size).ravel()
+    ends = np.cumsum(sizes)
+    starts = ends - sizes
+    total = int(ends[-1]) if sizes.size else 0
+    offset = np.arange(total) - np.repeat(starts, sizes)
+    both = np.concatenate([touch, food]).astype(np.int64)
+    base = np.where(choices.ravel(), 0, touch.size)
+    cell = both[np.repeat(base, sizes) + offset]
+    flat = np.repeat(np.arange(n_ticks * n_instances, dtype=np.int64), sizes)
+    tick = flat // n_instances + tick0
+    instance = flat % n_instances
+    return Schedule(tick, cell, instance)

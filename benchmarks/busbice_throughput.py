@@ -1,0 +1,165 @@
+"""Throughput of the busbice model: instance-ticks per second of ``Simulation.run``.
+
+A batch of instances (1024 by default) of the bundled ``celegans`` connectome, each fired by
+a random electrode schedule: per instance and tick, the nose-touch set or the food set at
+random, as the closed loop would. Timed: the whole ``Simulation.run`` call (schedule packing
+included; building the Schedule arrays, the input, is not), after a warm-up call that
+compiles the kernels. Measured for int32 and int64 accumulators, and side by side, in the
+same process, the straightforward per-cell Python implementation of the same rule
+(``BusbiceReference``) on fewer instances and ticks, scaled to instance-ticks per second.
+Before timing, a short run of the engine is checked against the reference (motor readout and
+every accumulator), so the figures compare equal work.
+
+    python benchmarks/busbice_throughput.py            # defaults: 1024 instances, 200 ticks
+    python benchmarks/busbice_throughput.py --instances 64 --ticks 2000 --json out.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import (  # noqa: E402
+    FOOD,
+    TOUCH,
+    Timer,
+    load_connectome,
+    machine_line,
+    random_choices,
+    schedule_from_choices,
+)
+
+
+def _sets(network):
+    touch = np.array([network.index[c] for c in TOUCH if c in network.index], np.int64)
+    food = np.array([network.index[c] for c in FOOD if c in network.index], np.int64)
+    return touch, food
+
+
+def check_against_reference(connectome, n_instances=4, n_ticks=60, seed=7):
+    """Engine (lane kernel and row kernel) vs BusbiceReference on random touch/food sets."""
+    from worminator.engine import Simulation, compile_network
+    from worminator.models.busbice import BusbiceModel
+    from worminator.models.busbice_reference import BusbiceReference
+
+    edges = [(connectome.cells[a], connectome.cells[b], int(w))
+             for a, b, w in zip(connectome.pre, connectome.post, connectome.weight, strict=True)]
+    rng = np.random.default_rng(seed)
+    ok = True
+    for dtype in (np.int32, np.int64):
+        net = compile_network(connectome, BusbiceModel(dtype=dtype))
+        touch, food = _sets(net)
+        for batch in (n_instances, 80):  # 80: the lane kernel with a partial block
+            choices = random_choices(rng, n_ticks, batch, 0.5)
+            sim = Simulation(net, batch)
+            rec = sim.run(n_ticks, schedule_from_choices(choices, touch, food), record=False)
+            for b in range(min(batch, n_instances)):
+                ref = BusbiceReference(connectome.cells, edges)
+                for t in range(n_ticks):
+                    left, right, _ = ref.tick([TOUCH, FOOD][0 if choices[t, b] else 1])
+                    if (left, right) != (rec.motor_left[t, b], rec.motor_right[t, b]):
+                        ok = False
+                final = np.array([ref.acc[c] for c in net.cells])
+                ok &= bool(np.array_equal(final, sim.state[b]))
+    return ok
+
+
+def bench_engine(connectome, dtype, n_instances, n_ticks, repeats, p_touch, seed):
+    from worminator.engine import Simulation, compile_network
+    from worminator.models.busbice import BusbiceModel
+
+    net = compile_network(connectome, BusbiceModel(dtype=dtype))
+    touch, food = _sets(net)
+    rng = np.random.default_rng(seed)
+    sim = Simulation(net, n_instances)
+    sim.run(n_ticks, schedule_from_choices(random_choices(rng, n_ticks, n_instances, p_touch), touch, food),
+            record=False)  # warm-up: compiles (or loads the cached) kernels
+    timer = Timer()
+    for _ in range(repeats):
+        schedule = schedule_from_choices(random_choices(rng, n_ticks, n_instances, p_touch), touch, food, sim.tick)
+        with timer:
+            sim.run(n_ticks, schedule, record=False)
+    work = n_instances * n_ticks
+    return {"dtype": np.dtype(dtype).name, "instances": n_instances, "ticks": n_ticks, "repeats": repeats,
+            "events_per_call": int(schedule.tick.size),
+            "best_s": timer.best, "median_s": timer.median,
+            "best_rate": work / timer.best, "median_rate": work / timer.median}
+
+
+def bench_reference(connectome, n_instances, n_ticks, p_touch, seed):
+    from worminator.models.busbice_reference import BusbiceReference
+
+    edges = [(connectome.cells[a], connectome.cells[b], int(w))
+             for a, b, w in zip(connectome.pre, connectome.post, connectome.weight, strict=True)]
+    rng = np.random.default_rng(seed)
+    refs = [BusbiceReference(connectome.cells, edges) for _ in range(n_instances)]
+    choices = random_choices(rng, n_ticks, n_instances, p_touch)
+    t0 = time.perf_counter()
+    for t in range(n_ticks):
+        for b, ref in enumerate(refs):
+            ref.tick(TOUCH if choices[t, b] else FOOD)
+    elapsed = time.perf_counter() - t0
+    return {"instances": n_instances, "ticks": n_ticks, "seconds": elapsed,
+            "rate": n_instances * n_ticks / elapsed}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--connectome", default="celegans")
+    ap.add_argument("--instances", type=int, default=1024)
+    ap.add_argument("--ticks", type=int, default=200)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--p-touch", type=float, default=0.5, help="probability of the touch set per instance-tick")
+    ap.add_argument("--reference-instances", type=int, default=4)
+    ap.add_argument("--reference-ticks", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=None, help="numba threads (default: numba's)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-check", action="store_true", help="skip the exactness check")
+    ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    args = ap.parse_args(argv)
+
+    import numba
+
+    if args.threads:
+        numba.set_num_threads(args.threads)
+    connectome, source = load_connectome(args.connectome)
+    print(f"# busbice throughput: {source} ({connectome.n_cells} cells, {connectome.n_edges} edges), "
+          f"{args.instances} instances x {args.ticks} ticks per call, best of {args.repeats}; "
+          f"random touch/food electrode sets per instance and tick (p_touch={args.p_touch})")
+    print("# " + machine_line())
+    result = {"connectome": source, "machine": machine_line(), "engine": [], "reference": None}
+    if not args.no_check:
+        ok = check_against_reference(connectome)
+        print(f"exactness vs BusbiceReference (motor L/R every tick, final accumulators; int32 and int64, "
+              f"row and lane kernels): {'agree' if ok else 'DISAGREE'}")
+        result["agree"] = ok
+        if not ok:
+            return 1
+    for dtype in (np.int32, np.int64):
+        r = bench_engine(connectome, dtype, args.instances, args.ticks, args.repeats, args.p_touch, args.seed)
+        result["engine"].append(r)
+        print(f"engine {r['dtype']}: {r['best_rate'] / 1e6:8.2f} M instance-ticks/s best "
+              f"({r['median_rate'] / 1e6:.2f} M median; {r['best_s'] * 1e3:.1f} ms per call, "
+              f"{r['events_per_call']} electrode events per call)")
+    ref = bench_reference(connectome, args.reference_instances, args.reference_ticks, args.p_touch, args.seed)
+    result["reference"] = ref
+    print(f"reference (per-cell Python, {ref['instances']} instances x {ref['ticks']} ticks): "
+          f"{ref['rate']:10.0f} instance-ticks/s")
+    for r in result["engine"]:
+        r["ratio_to_reference"] = r["best_rate"] / ref["rate"]
+        print(f"ratio engine {r['dtype']} / reference: {r['ratio_to_reference']:,.0f}x")
+    print(f"# load average after: {machine_line().rsplit('load average ', 1)[1]}")
+    if args.json:
+        args.json.write_text(json.dumps(result, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
