@@ -59,6 +59,31 @@ than = "unmodified"
 """
 
 
+def _same_outputs(a, b) -> None:
+    """Two experiment folders hold identical runs and identical tables and report."""
+    from worminator.loop import Trajectories
+
+    runs_a = sorted(p.relative_to(a) for p in (a / "runs").rglob("*.parquet"))
+    runs_b = sorted(p.relative_to(b) for p in (b / "runs").rglob("*.parquet"))
+    assert runs_a == runs_b and runs_a
+    for rel in runs_a:
+        ta, tb = Trajectories.load(a / rel), Trajectories.load(b / rel)
+        assert ta.equals(tb), rel
+        assert ta.config == tb.config, rel
+    for rel in ["tables/per_robot.csv", "tables/conditions.csv", "tables/speed.csv", "tables/comparisons.csv",
+                "tables/radial.csv", "results.json", "report.md", "spec.toml"]:
+        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+    for rel in ["tables/reference.csv", "tables/claims.csv"]:
+        assert (a / rel).exists() == (b / rel).exists(), rel
+        if (a / rel).exists():
+            assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
+
+
+@pytest.fixture
+def same_outputs():
+    return _same_outputs
+
+
 @pytest.fixture
 def small_spec_path(tmp_path):
     p = tmp_path / "small.toml"

@@ -16,21 +16,6 @@ from worminator.experiments.runner import execute_run, run_experiment, run_finge
 from worminator.loop import ClosedLoop, Trajectories
 
 
-def same_outputs(a, b) -> None:
-    """Two experiment folders hold identical runs and identical tables and report."""
-    runs_a = sorted(p.relative_to(a) for p in (a / "runs").rglob("*.parquet"))
-    runs_b = sorted(p.relative_to(b) for p in (b / "runs").rglob("*.parquet"))
-    assert runs_a == runs_b and runs_a
-    for rel in runs_a:
-        ta, tb = Trajectories.load(a / rel), Trajectories.load(b / rel)
-        assert ta.equals(tb), rel
-        assert ta.config == tb.config, rel
-    for rel in ["tables/per_robot.csv", "tables/conditions.csv", "tables/speed.csv", "tables/comparisons.csv",
-                "tables/radial.csv", "tables/reference.csv", "tables/claims.csv", "results.json", "report.md",
-                "spec.toml"]:
-        assert (a / rel).read_bytes() == (b / rel).read_bytes(), rel
-
-
 def test_a_run_is_the_closed_loop_on_the_perturbed_network(small_spec):
     run = small_spec.runs()[3]  # no-gaba, replicate 1
     traj = execute_run(small_spec, run)
@@ -82,13 +67,13 @@ def test_experiment_outputs(small_spec, tmp_path):
     assert info["fingerprint"] == small_spec.fingerprint() and len(info["runs"]) == 6
 
 
-def test_same_spec_same_results(small_spec, tmp_path):
+def test_same_spec_same_results(small_spec, tmp_path, same_outputs):
     run_experiment(small_spec, tmp_path / "a")
     run_experiment(small_spec, tmp_path / "b")
     same_outputs(tmp_path / "a", tmp_path / "b")
 
 
-def test_resume_runs_only_what_is_missing(small_spec, tmp_path):
+def test_resume_runs_only_what_is_missing(small_spec, tmp_path, same_outputs):
     a, b = tmp_path / "a", tmp_path / "b"
     run_experiment(small_spec, a)
     run_experiment(small_spec, b)

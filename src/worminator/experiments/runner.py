@@ -130,6 +130,22 @@ class ExperimentResult:
         return Trajectories.load(self.run_path(run))
 
 
+def preflight(spec: ExperimentSpec) -> None:
+    """Fail fast, before any run or file: every condition's network compiles and takes its
+    perturbations (selections resolve in this connectome), every distinct loop set-up builds."""
+    from worminator.loop import ClosedLoop
+
+    built = set()
+    for cond in spec.conditions:
+        config = spec.loop_config(cond, spec.seeds[0])
+        connectome, net = base_network(config)
+        perturbed = _own_params(cond.perturbation.apply(net, seed=config.seed))
+        key = json.dumps(config.replace(seed=0).to_dict(), sort_keys=True, default=str)
+        if key not in built:
+            ClosedLoop(config.replace(n_robots=1), connectome=connectome, network=perturbed)
+            built.add(key)
+
+
 def _prepare(spec: ExperimentSpec, out: Path, resume: bool) -> tuple[list[RunSpec], list[RunSpec]]:
     """Create or check the output folder; (runs to do, runs already done)."""
     from worminator.loop.runner import versions
@@ -242,6 +258,7 @@ def run_experiment(spec: ExperimentSpec, out: str | Path, *, resume: bool = Fals
     report). See the module docstring for the folder layout and the guarantees."""
     t0 = time.perf_counter()
     out = Path(out)
+    preflight(spec)
     todo, done = _prepare(spec, out, resume)
     result = ExperimentResult(spec=spec, out=out, runs=spec.runs(), reused=done)
     bar = None
