@@ -117,3 +117,20 @@ def test_unfinished_folder_cannot_be_analysed(small_spec, tmp_path):
     (tmp_path / "a" / small_spec.runs()[0].relpath(small_spec)).unlink()
     with pytest.raises(ConfigError, match="is missing: the experiment has not finished"):
         analyse_experiment(small_spec, tmp_path / "a")
+
+
+def test_a_saved_run_replays_from_its_file_alone(small_spec, tmp_path, capsys):
+    from worminator.cli import main
+    from worminator.experiments.runner import replay_run
+
+    out = tmp_path / "a"
+    run_experiment(small_spec, out, analyse=False)
+    noise = out / small_spec.runs()[5].relpath(small_spec)  # weight noise seeded by the run
+    saved, again = replay_run(noise)
+    assert saved.equals(again)
+    assert main(["experiment", "replay", str(noise), str(out / small_spec.runs()[2].relpath(small_spec))]) == 0
+    assert capsys.readouterr().out.count("identical") == 2
+    plain = tmp_path / "plain.parquet"
+    ClosedLoop().run(1.0).save(plain)
+    with pytest.raises(ConfigError, match="not an experiment run"):
+        replay_run(plain)

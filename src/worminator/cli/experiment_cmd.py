@@ -5,6 +5,7 @@
     worminator experiment run my_spec.toml --out DIR --workers 4
     worminator experiment run my_spec.toml --out DIR --resume  # after Ctrl-C or a crash
     worminator experiment analyse DIR                          # tables, figures, report again
+    worminator experiment replay DIR/runs/no-gaba/seed-000.parquet
     worminator experiment show paper                           # the expanded spec as TOML
     worminator experiment presets
 """
@@ -56,6 +57,10 @@ def register(sub) -> None:
     q = esub.add_parser("analyse", aliases=["analyze"], help="write tables, figures and the report of a finished DIR")
     q.add_argument("dir", type=Path, metavar="DIR")
     q.set_defaults(func=_analyse)
+
+    q = esub.add_parser("replay", help="re-run saved runs from their files and check they are identical")
+    q.add_argument("runs", nargs="+", type=Path, metavar="RUN.parquet")
+    q.set_defaults(func=_replay)
 
     q = esub.add_parser("show", help="print a spec expanded (sweeps as conditions, run seeds)")
     q.add_argument("spec", metavar="SPEC", help="spec file (.toml) or preset name")
@@ -161,6 +166,20 @@ def _analyse(args) -> int:
     print(f"analysed {args.dir} in {time.perf_counter() - t0:.2f} s")
     _print_outcome(outputs, args.dir)
     return 0
+
+
+def _replay(args) -> int:
+    from worminator.experiments.runner import replay_run
+
+    different = 0
+    for path in args.runs:
+        saved, again = replay_run(path)
+        same = saved.equals(again)
+        different += not same
+        exp = saved.config["experiment"]
+        print(f"{path}: {exp['condition']} seed {exp['replicate']}, {saved.n_robots} robots, "
+              f"{saved.t_s[-1] if saved.n_ticks else 0:g} s: " + ("identical" if same else "DIFFERENT"))
+    return 1 if different else 0
 
 
 def _show(args) -> int:

@@ -102,6 +102,29 @@ def execute_run(spec: ExperimentSpec, run: RunSpec):
     return traj
 
 
+def replay_run(path: str | Path):
+    """Re-run one saved experiment run from what its file records: (saved, re-run).
+
+    The file holds the run's LoopConfig, its perturbations (as dicts) and its seed, so no
+    spec is needed; ``saved.equals(rerun)`` says whether the result reproduces.
+    """
+    from worminator.experiments.perturbations import parse_list
+    from worminator.loop import ClosedLoop, LoopConfig, Trajectories
+
+    saved = Trajectories.load(path)
+    cfg = dict(saved.config)
+    exp = cfg.pop("experiment", None)
+    if exp is None:
+        raise ConfigError(f"{path}: not an experiment run (replay it with `worminator run --replay`)")
+    for k in ("perturbations", "connectome", "start_x_m", "start_y_m"):
+        cfg.pop(k, None)
+    config = LoopConfig.from_dict(cfg, where=str(path))
+    connectome, net = base_network(config)
+    net = _own_params(parse_list(exp["perturbations"], f"{path} perturbations").apply(net, seed=exp["seed"]))
+    rerun = ClosedLoop(config, connectome=connectome, network=net).run(saved.t_s[-1] if saved.n_ticks else 0.0)
+    return saved, rerun
+
+
 def _remote_run(spec: ExperimentSpec, run: RunSpec):
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     return execute_run(spec, run)
