@@ -32,7 +32,16 @@ from worminator.body.robots import RobotProfile, load_robot, robot_names
 from worminator.body.scanner import ScannerSpec, load_scanner, scanner_names
 from worminator.body.sensor_map import SensorMap, SensorRule, load_sensor_map, sensor_map_names
 from worminator.body.streams import make_streams
-from worminator.body.world import World
+from worminator.body.world import World, act_kernel
+
+
+def _refresh_kernel_cache() -> None:
+    from worminator.body import _cache
+
+    _cache.refresh([act_kernel])
+
+
+_refresh_kernel_cache()
 
 __all__ = [
     "CONTACT_GAP_M",

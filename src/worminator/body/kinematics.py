@@ -27,9 +27,10 @@ frame with t = tan(kappa s / 2) (kappa = omega / v, s = path length), which turn
 quadratics whose coefficients stay well conditioned from straight lines (kappa = 0) to
 tight turns. Translation stops where the gap first reaches 2 * CONTACT_GAP_M (so a robot at
 rest on a wall is between 1 and 2 nm from it: touching, never overlapping), forward speed
-drops to 0 (the wall stopped it) and the heading keeps integrating omega for the rest of the
-step (the wheels turn it in place against the wall). Rotating in place is always free: the
-disc's footprint does not change.
+drops to 0 (the wall stopped it) and the heading keeps integrating omega until the end of the
+physics step (the wheels turn it in place against the wall; the next step tries again, so
+contacts are sampled at the physics step). Rotating in place is always free: the disc's
+footprint does not change.
 """
 
 from __future__ import annotations
@@ -316,11 +317,11 @@ def sweep(px, py, heading, v, w, t_max, radius, circles, segments):
 
 # -- driving under limits ----------------------------------------------------------------
 @njit(cache=True, inline="always")
-def _ramp_step(rate):
-    """Longest sub-step whose arc error rate * h^3 / 12 stays within RAMP_TOLERANCE_M."""
+def _ramp_step(rate, tol):
+    """Longest sub-step whose arc error rate * h^3 / 12 stays within ``tol`` metres."""
     if rate <= 0.0:
         return np.inf
-    return np.cbrt(12.0 * RAMP_TOLERANCE_M / rate)
+    return np.cbrt(12.0 * tol / rate)
 
 
 @njit(cache=True, inline="always")
@@ -336,62 +337,71 @@ def _toward(v0, target, accel, h):
 
 @njit(cache=True, inline="always")
 def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles, segments,
-          gap_lb):
+          gap_lb, ramp_tol):
     """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd).
 
-    Pose (x, y, th), (ch, sh) = (cos th, sin th) and body velocity (v, w) are scalars, and
-    so are the limits: |v| <= vmax, |w| <= wmax, accelerations av, aw (inf: instant), disc
-    radius. The (cos, sin) pair is carried by exact rotations (no libm call per piece);
-    callers keep it with the heading. ``gap_lb`` is a lower bound on the robot's current gap to the
-    walls (metres; inf for an empty arena): while the path so far is shorter than it, no
-    contact test is needed. Returns (x, y, th, v, w, contact, gap_lb); th is not wrapped.
+    Scalars in and out: pose (x, y, th) with (ch, sh) = (cos th, sin th), carried by exact
+    rotations so no libm call is needed per piece (callers keep the pair with the heading);
+    body velocity (v, w); limits |v| <= vmax, |w| <= wmax, accelerations av, aw (inf:
+    instant) and the disc radius. ``gap_lb`` is a lower bound on the current gap to the
+    walls (inf without walls): while the path is shorter than it no contact test is
+    needed. ``ramp_tol``: position error allowed per ramp sub-step (RAMP_TOLERANCE_M).
+
+    Once a wall stops the robot it stays stopped (v = 0) for the rest of this call; the
+    heading keeps following omega. Returns (x, y, th, ch, sh, v, w, contact, gap_lb);
+    th is not wrapped.
     """
     vc = min(max(v_cmd, -vmax), vmax)
     wc = min(max(w_cmd, -wmax), wmax)
     contact = False
     t_left = duration
-    v_bound = max(abs(v), abs(vc))
-    w_bound = max(abs(w), abs(wc))
-    h_both = -1.0  # sub-step lengths for the ramp kinds, computed when first needed
-    h_turn = -1.0
-    h_line = -1.0
+    # Sub-step lengths for the three ramp kinds, from |v| <= v_bound, |omega| <= w_bound
+    # (ramps are monotonic). Only a call that starts off its command can ramp (a contact
+    # sets v to its new target, 0), so the cube roots are taken here, once, and only then:
+    # computed lazily inside the loop, LLVM speculates the pure cbrt calls into the common
+    # constant-velocity path, which then costs twice as much.
+    h_both = np.inf
+    h_turn = np.inf
+    h_line = np.inf
+    if not (v == vc and w == wc):
+        v_bound = max(abs(v), abs(vc))
+        w_bound = max(abs(w), abs(wc))
+        h_both = _ramp_step(v_bound * aw + w_bound * av, ramp_tol)
+        h_turn = _ramp_step(v_bound * aw, ramp_tol)
+        h_line = _ramp_step(w_bound * av, ramp_tol)
     while t_left > 0.0:
-        v0 = v
-        w0 = w
-        tv = abs(vc - v0) / av
-        tw = abs(wc - w0) / aw
-        if tv == 0.0:
-            v0 = vc  # reached, or an instant change (infinite acceleration)
-        if tw == 0.0:
-            w0 = wc
+        if contact:
+            vc = 0.0  # stopped by a wall: only turning until the end of the step
         h = t_left
-        if tv > 0.0 or tw > 0.0:
-            # Sub-step error of a mean-velocity arc: (|v| alpha + a |omega|) h^3 / 12, with
-            # |v| <= v_bound and |omega| <= w_bound for the whole call (ramps are monotonic);
-            # pure rotation (v = 0) and straight ramps (omega = 0) are exact in one piece.
+        if v == vc and w == wc:
+            v1 = v  # the common case: at the command, one exact arc
+            w1 = w
+        else:
+            tv = abs(vc - v) / av
+            tw = abs(wc - w) / aw
+            if tv == 0.0:
+                v = vc  # reached, or an instant change (infinite acceleration)
+            if tw == 0.0:
+                w = wc
+            # Sub-step error of a mean-velocity arc: (|v| alpha + a |omega|) h^3 / 12; pure
+            # rotation and straight ramps are exact in one piece (their h_* are inf).
             if tv > 0.0 and tw > 0.0:
-                if h_both < 0.0:
-                    h_both = _ramp_step(v_bound * aw + w_bound * av)
                 h = min(h, tv, tw, h_both)
             elif tw > 0.0:
-                if h_turn < 0.0:
-                    h_turn = _ramp_step(v_bound * aw)
                 h = min(h, tw, h_turn)
-            else:
-                if h_line < 0.0:
-                    h_line = _ramp_step(w_bound * av)
+            elif tv > 0.0:
                 h = min(h, tv, h_line)
-        v1 = _toward(v0, vc, av, h)
-        w1 = _toward(w0, wc, aw, h)
-        vm = 0.5 * (v0 + v1)
-        wm = 0.5 * (w0 + w1)
+            v1 = _toward(v, vc, av, h)
+            w1 = _toward(w, wc, aw, h)
+        vm = 0.5 * (v + v1)
+        wm = 0.5 * (w + w1)
         if vm != 0.0 and abs(wm) * h > _HALF_PI:
             # keep each swept arc under a quarter turn (the contact parametrisation's range)
             h = _HALF_PI / abs(wm)
-            v1 = _toward(v0, vc, av, h)
-            w1 = _toward(w0, wc, aw, h)
-            vm = 0.5 * (v0 + v1)
-            wm = 0.5 * (w0 + w1)
+            v1 = _toward(v, vc, av, h)
+            w1 = _toward(w, wc, aw, h)
+            vm = 0.5 * (v + v1)
+            wm = 0.5 * (w + w1)
         travel = abs(vm) * h
         dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
         if travel > MIN_TRAVEL_M:
@@ -430,13 +440,13 @@ def wrap_angle(a):
 
 
 @njit(cache=True)
-def _drive_batch(x, y, heading, v, w, v_cmd, w_cmd, dt, limits, circles, segments, contact):
+def _drive_batch(x, y, heading, v, w, v_cmd, w_cmd, dt, limits, circles, segments, contact, ramp_tol):
     for i in range(x.shape[0]):
         gap = distance_to_walls(x[i], y[i], circles, segments) - limits[4]
         th = heading[i]
         xi, yi, th, _c, _s, vi, wi, hit, gap = drive(x[i], y[i], th, np.cos(th), np.sin(th), v[i], w[i],
                                                      v_cmd[i], w_cmd[i], dt, limits[0], limits[1], limits[2],
-                                                     limits[3], limits[4], circles, segments, gap)
+                                                     limits[3], limits[4], circles, segments, gap, ramp_tol)
         x[i] = xi
         y[i] = yi
         heading[i] = wrap_angle(th)
@@ -456,12 +466,15 @@ def integrate(
     omega_cmd_radps,
     dt_s: float,
     arena: Arena | None = None,
+    ramp_tolerance_m: float = RAMP_TOLERANCE_M,
 ):
     """Drive a batch for ``dt_s`` toward a command under the robot's limits and walls.
 
     Args: (n,) arrays (scalars broadcast): pose, current body velocity, command.
+    ``arena=None``: no walls. ``ramp_tolerance_m``: position error allowed per sub-step of
+    a velocity ramp (see the module docstring).
     Returns new arrays (x_m, y_m, heading_rad in [-pi, pi), v_mps, omega_radps, contact bool).
-    The inputs are not modified. ``arena=None``: no walls.
+    The inputs are not modified.
     """
     arrays = [np.array(a, np.float64, ndmin=1) for a in
               (x_m, y_m, heading_rad, v_mps, omega_radps, v_cmd_mps, omega_cmd_radps)]
@@ -471,8 +484,20 @@ def integrate(
     if arena.n_primitives:
         arena.check_placement(x, y, robot.radius_m, MIN_PLACEMENT_GAP_M)
     contact = np.zeros(x.shape[0], np.bool_)
-    _drive_batch(x, y, h, v, w, vc, wc, dt, limits_array(robot), arena.circles, arena.segments, contact)
+    _drive_batch(x, y, h, v, w, vc, wc, dt, limits_array(robot), arena.circles, arena.segments, contact,
+                 check_ramp_tolerance(ramp_tolerance_m))
     return x, y, h, v, w, contact
+
+
+def check_ramp_tolerance(tol) -> float:
+    """``tol`` as a positive float (metres), or ConfigError."""
+    try:
+        t = float(tol)
+    except (TypeError, ValueError):
+        raise ConfigError(f"ramp_tolerance_m must be a distance in metres, got {tol!r}") from None
+    if not (t > 0 and math.isfinite(t)):
+        raise ConfigError(f"ramp_tolerance_m must be > 0 and finite, got {tol!r}")
+    return t
 
 
 def _check_dt(dt_s) -> float:

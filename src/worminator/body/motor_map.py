@@ -501,10 +501,9 @@ def start_kernel(kind, p, fv, fw, left, right, food, mask, z, prog):
             continue
         if kind == KIND_BUSBICE:
             b, ka, va, wa, da, kb, vb, wb, db = busbice_segments(left[i], right[i], p)
-            if noisy and ka > STOP:
+            if noisy:  # multiplicative: a rotation's v and a line's omega stay 0
                 va *= 1.0 + fv * z[i, 0]
                 wa *= 1.0 + fw * z[i, 1]
-            if noisy and kb > STOP:
                 vb *= 1.0 + fv * z[i, 2]
                 wb *= 1.0 + fw * z[i, 3]
             write_program(i, prog, b, ka, va, wa, da, kb, vb, wb, db, food[i], p)

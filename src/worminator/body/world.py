@@ -30,10 +30,18 @@ import numpy as np
 from numba import njit
 
 from worminator.body.arena import Arena, distance_to_walls, load_arena, ray_distance
-from worminator.body.kinematics import MIN_PLACEMENT_GAP_M, drive, limits_array, wrap_angle
+from worminator.body.kinematics import (
+    MIN_PLACEMENT_GAP_M,
+    RAMP_TOLERANCE_M,
+    check_ramp_tolerance,
+    drive,
+    limits_array,
+    wrap_angle,
+)
 from worminator.body.motor_map import (
     KIND_BUSBICE,
-    STOP,
+    P_IDX,
+    P_NSEG,
     BusbiceMotorMap,
     DifferentialMotorMap,
     MotorExecutor,
@@ -57,7 +65,10 @@ class World:
 
     Each component is an object or the name/path of its TOML file. Defaults are the paper's
     setup: ``arena="paper"`` (ring of 9.5 m), ``robot="turtlebot3_burger"``,
-    ``scanner="lds01"``, ``sensor_map="paper"``, ``motor_map="busbice"``.
+    ``scanner="lds01"``, ``sensor_map="paper"``, ``motor_map="busbice"``. ``seed`` seeds
+    every robot's random stream; x_m, y_m, heading_rad: start poses (default: the arena's
+    start). ``ramp_tolerance_m``: position error allowed per sub-step of a velocity ramp
+    (1e-5 m; larger is faster, see :mod:`worminator.body.kinematics`).
 
     State (read them, do not rebind them): ``x_m``, ``y_m``, ``heading_rad`` in [-pi, pi),
     ``v_mps``, ``omega_radps`` (actual body velocity), ``contact`` (a wall stopped the robot
@@ -78,6 +89,7 @@ class World:
         x_m=None,
         y_m=None,
         heading_rad=None,
+        ramp_tolerance_m: float = RAMP_TOLERANCE_M,
     ) -> None:
         if isinstance(n_robots, bool) or not isinstance(n_robots, int | np.integer) or n_robots < 1:
             raise ConfigError(f"n_robots must be a positive integer, got {n_robots!r}")
@@ -98,6 +110,7 @@ class World:
             self.pause_outcome = -2  # never matches an outcome
         self._compiled = self.sensor_map.compile(self.scanner)
         self._limits = limits_array(self.robot)
+        self.ramp_tolerance_m = check_ramp_tolerance(ramp_tolerance_m)
         self.seed = seed
         n = self.n_robots
         self.x_m = np.zeros(n)
@@ -114,6 +127,13 @@ class World:
         self.outcome = np.full(n, -1, np.int64)
         self._beam_buf = np.empty(self._compiled.beams.shape[0])
         self._all = np.ones(n, np.bool_)
+        self._none = np.zeros(n, np.bool_)
+        self._zeros = np.zeros(n)
+        self._period_s = self.scanner.period_s
+        # busy is kept by the act kernel; callers get a read-only view of it
+        self._busy = np.zeros(n, np.bool_)
+        self._busy_view = self._busy.view()
+        self._busy_view.flags.writeable = False
         self.reset(x_m, y_m, heading_rad)
 
     # -- state ----------------------------------------------------------------------------
@@ -129,6 +149,7 @@ class World:
         self.contact[:] = False
         self.outcome[:] = -1
         self.motor.reset()
+        self._busy[:] = False
         if seed is not None:
             self.seed = seed
         self.streams = make_streams(self.seed, n)
@@ -153,8 +174,9 @@ class World:
 
     @property
     def busy(self) -> np.ndarray:
-        """(n_robots,) bool: still running a motor program (its brain must not tick)."""
-        return self.motor.busy
+        """(n_robots,) bool, read-only, updated by :meth:`act`: still running a motor program
+        (its brain must not tick)."""
+        return self._busy_view
 
     @property
     def outcome_names(self) -> tuple[str, ...]:
@@ -191,25 +213,30 @@ class World:
         last sensed outcome is the motor map's ``pause_after`` outcome).
         """
         n = self.n_robots
-        dt = self.scanner.period_s if dt_s is None else float(dt_s)
-        if not (dt >= 0.0 and math.isfinite(dt)):
+        dt = self._period_s if dt_s is None else float(dt_s)
+        if not 0.0 <= dt < math.inf:
             raise ConfigError(f"dt_s must be finite and >= 0, got {dt_s!r}")
         if left is None or right is None:
             if left is not None or right is not None:
                 raise ConfigError("act: give both left and right, or neither")
-            lf = rt = np.zeros(n)
-            tk = np.zeros(n, np.bool_)
+            lf = rt = self._zeros
+            tk = self._none
         else:
-            lf = _broadcast(left, n, "left")
-            rt = _broadcast(right, n, "right")
-            tk = ~self.motor.busy if ticked is None else _mask(ticked, n)
-        pz = (self.outcome == self.pause_outcome) if pause is None else _mask(pause, n)
+            lf = _numbers(left, n, "left")
+            rt = _numbers(right, n, "right")
+            tk = ~self._busy if ticked is None else _mask(ticked, n)
+        if pause is None:
+            pz = self._none
+            from_outcome = True
+        else:
+            pz = _mask(pause, n)
+            from_outcome = False
         e = self.motor
         act_kernel(e.kind, e.params, self.robot.linear_noise_fraction, self.robot.angular_noise_fraction,
-                   lf, rt, tk, pz, dt, self._limits, self.arena.circles, self.arena.segments,
-                   self.x_m, self.y_m, self.heading_rad, self._cos_h, self._sin_h, self._gap_lb,
-                   self.v_mps, self.omega_radps, self.contact,
-                   self.streams, e.prog)
+                   lf, rt, tk, pz, from_outcome, self.outcome, self.pause_outcome, dt, self._limits,
+                   self.ramp_tolerance_m, self.arena.circles, self.arena.segments, self.x_m, self.y_m, self.heading_rad, self._cos_h,
+                   self._sin_h, self._gap_lb, self.v_mps, self.omega_radps, self.contact, self.streams, e.prog,
+                   self._busy)
         self.time_s += dt
 
     def scan(self, rng: np.random.Generator | None = None, beams=None) -> np.ndarray:
@@ -226,17 +253,32 @@ class World:
 
 
 def _broadcast(a, n: int, what: str) -> np.ndarray:
+    """A finite pose component: a number or (n,), as a fresh float64 array."""
+    arr = np.asarray(a, np.float64)
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ConfigError(f"{what} must be finite")
+    return np.ascontiguousarray(arr)
+
+
+def _numbers(a, n: int, what: str) -> np.ndarray:
+    """(n,) float64 muscle sums; a contiguous float64 array passes through uncopied."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
+        return a
     arr = np.asarray(a, np.float64)
     if arr.ndim == 0:
         return np.full(n, float(arr))
     if arr.shape != (n,):
         raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
-    if not np.isfinite(arr).all() and what in ("x_m", "y_m", "heading_rad"):
-        raise ConfigError(f"{what} must be finite")
     return np.ascontiguousarray(arr)
 
 
 def _mask(a, n: int) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.bool_ and a.shape == (n,) and a.flags.c_contiguous:
+        return a
     arr = np.asarray(a)
     if arr.ndim == 0:
         return np.full(n, bool(arr), np.bool_)
@@ -288,10 +330,12 @@ def sense_kernel(mask, x, y, cos_h, sin_h, mount_x, mount_y, cos_beam, sin_beam,
 
 
 @njit(cache=True)
-def act_kernel(kind, params, fv, fw, left, right, ticked, pause, dt, limits, circles, segments,
-               x, y, heading, cos_h, sin_h, gap_lb, v, w, contact, streams, prog):
+def act_kernel(kind, params, fv, fw, left, right, ticked, pause, pause_from_outcome, outcome, pause_outcome, dt,
+               limits, ramp_tol, circles, segments, x, y, heading, cos_h, sin_h, gap_lb, v, w, contact, streams,
+               prog, busy):
     """Start programs where ticked (actuation noise from each robot's stream, one draw per
-    command component), then drive every robot through dt of its program."""
+    command component; a food tick is ``pause[i]``, or ``outcome[i] == pause_outcome``),
+    then drive every robot through dt of its program; busy[i] = its program still runs."""
     vmax = limits[0]
     wmax = limits[1]
     av = limits[2]
@@ -301,22 +345,22 @@ def act_kernel(kind, params, fv, fw, left, right, ticked, pause, dt, limits, cir
         if ticked[i]:
             if kind == KIND_BUSBICE:
                 b, ka, va, wa, da, kb, vb, wb, db = busbice_segments(left[i], right[i], params)
-                if ka > STOP:
-                    if fv > 0.0:
-                        va *= 1.0 + fv * normal(streams, i)
-                    if fw > 0.0:
-                        wa *= 1.0 + fw * normal(streams, i)
-                if kb > STOP:
-                    if fv > 0.0:
-                        vb *= 1.0 + fv * normal(streams, i)
-                    if fw > 0.0:
-                        wb *= 1.0 + fw * normal(streams, i)
-                write_program(i, prog, b, ka, va, wa, da, kb, vb, wb, db, pause[i], params)
+                # multiplicative noise: zero components (a rotation's v, a line's omega) stay 0
+                if fv > 0.0 and va != 0.0:
+                    va *= 1.0 + fv * normal(streams, i)
+                if fw > 0.0 and wa != 0.0:
+                    wa *= 1.0 + fw * normal(streams, i)
+                if fv > 0.0 and vb != 0.0:
+                    vb *= 1.0 + fv * normal(streams, i)
+                if fw > 0.0 and wb != 0.0:
+                    wb *= 1.0 + fw * normal(streams, i)
+                food = outcome[i] == pause_outcome if pause_from_outcome else pause[i]
+                write_program(i, prog, b, ka, va, wa, da, kb, vb, wb, db, food, params)
             else:
                 vd, wd = differential_command(left[i], right[i], params)
-                if fv > 0.0:
+                if fv > 0.0 and vd != 0.0:
                     vd *= 1.0 + fv * normal(streams, i)
-                if fw > 0.0:
+                if fw > 0.0 and wd != 0.0:
                     wd *= 1.0 + fw * normal(streams, i)
                 set_command(i, prog, vd, wd)
         xi = x[i]
@@ -332,7 +376,7 @@ def act_kernel(kind, params, fv, fw, left, right, ticked, pause, dt, limits, cir
         while t_left > 0.0:
             vc, wc, d = next_piece(i, prog, t_left)
             xi, yi, th, ch, sh, vi, wi, hit, gap = drive(xi, yi, th, ch, sh, vi, wi, vc, wc, d, vmax, wmax, av, aw,
-                                                         radius, circles, segments, gap)
+                                                         radius, circles, segments, gap, ramp_tol)
             hit_any = hit_any or hit
             t_left -= d
         # renormalise the carried (cos, sin) pair: rotations keep its norm to ~1 ulp each
@@ -346,6 +390,7 @@ def act_kernel(kind, params, fv, fw, left, right, ticked, pause, dt, limits, cir
         w[i] = wi
         gap_lb[i] = gap
         contact[i] = hit_any
+        busy[i] = prog[i, P_IDX] < prog[i, P_NSEG]
 
 
 __all__ = ["World", "act_kernel", "sense_kernel"]
