@@ -127,3 +127,20 @@ def test_schedule_csv_errors_name_file_and_line(tmp_path, busbice_connectome):
         Schedule.from_csv(p, net)
     with pytest.raises(ConfigError, match="cannot read"):
         Schedule.from_csv(tmp_path / "missing.csv", net)
+
+
+def test_ablation_never_leaks_into_the_network_it_came_from(busbice_connectome):
+    net = compile_network(busbice_connectome)
+    before = {k: v.copy() for k, v in net.populations[0].params.items()}
+    ablated = net.remove_cells("DD*,VD*")
+    Simulation(ablated, 2).run(5)
+    for k, v in net.populations[0].params.items():
+        np.testing.assert_array_equal(v, before[k])
+    assert not ablated.populations[0].params["can_fire"][ablated.removed].any()
+    sched = Schedule.from_events([(t, "ADFL") for t in range(40)], busbice_connectome.index)
+    fresh = Simulation(net, 1).run(40, sched)
+    sim = Simulation(net, 1)
+    sim.set_network(ablated)
+    sim.set_network(net)  # toggled back: behaves exactly like a fresh simulation
+    sim.reset()
+    np.testing.assert_array_equal(sim.run(40, sched).state, fresh.state)

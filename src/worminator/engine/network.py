@@ -114,8 +114,13 @@ class Network:
         removed[idx] = True
         keep = ~(removed[self.pre] | removed[self.post])
         net = self._with_edges(self.pre[keep], self.post[keep], self.weight[keep], self.synapse_class[keep])
+        pops = []
+        for pop in self.populations:
+            local = np.flatnonzero(removed[pop.cells])
+            pops.append(replace(pop, params=pop.model.silenced(pop.params, local)) if local.size else pop)
         names = ",".join(self.cells[i] for i in idx)
-        return replace(net, removed=removed, perturbations=self.perturbations + (f"remove_cells({names})",))
+        return replace(net, removed=removed, populations=tuple(pops),
+                       perturbations=self.perturbations + (f"remove_cells({names})",))
 
     def edge_mask(self, pre=None, post=None, synapse_class: str | Sequence[str] | None = None) -> np.ndarray:
         """(n_edges,) bool: edges from ``pre`` cells to ``post`` cells of the given classes."""

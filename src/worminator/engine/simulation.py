@@ -112,17 +112,14 @@ class Simulation:
         self._apply_removed()
 
     def _apply_removed(self) -> None:
+        """Ablated cells rest at zero (their parameters already keep them from firing)."""
         removed = self.network.removed
         if not removed.any():
             return
         for p, s in zip(self.network.populations, self._state, strict=True):
             local = np.flatnonzero(removed[p.cells])
-            if local.size:
-                s[p.model.primary][:, local] = 0 if self._is_integer else s[p.model.primary][:, local]
-                if "can_fire" in p.params:
-                    p.params["can_fire"][local] = False
-                if "v_threshold_mv" in p.params:
-                    p.params["v_threshold_mv"][local] = np.inf
+            if local.size and self._is_integer:
+                s[p.model.primary][:, local] = 0
 
     @property
     def state(self) -> np.ndarray:

@@ -34,8 +34,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from worminator.errors import ConfigError, WorminatorError
 from worminator.experiments.spec import ExperimentSpec, RunSpec
 
@@ -59,19 +57,6 @@ def base_network(config) -> tuple[Any, Any]:
     return hit
 
 
-def _own_params(net):
-    """The network with private copies of its populations' parameter arrays.
-
-    Simulation writes the ablation into the parameters in place (``can_fire`` false,
-    thresholds infinite), and perturbed networks share those arrays with the cached base
-    network: without copies, a run after an ablation would inherit it.
-    """
-    from dataclasses import replace
-
-    pops = tuple(replace(p, params={k: np.array(v, copy=True) for k, v in p.params.items()}) for p in net.populations)
-    return replace(net, populations=pops)
-
-
 def run_fingerprint(spec: ExperimentSpec, run: RunSpec) -> str:
     """SHA-256 (16 hex) of everything that determines one run's result."""
     cond = spec.conditions[run.condition_index]
@@ -91,7 +76,7 @@ def execute_run(spec: ExperimentSpec, run: RunSpec):
     cond = spec.conditions[run.condition_index]
     config = spec.loop_config(cond, run.replicate)
     connectome, net = base_network(config)
-    net = _own_params(cond.perturbation.apply(net, seed=run.seed))
+    net = cond.perturbation.apply(net, seed=run.seed)
     loop = ClosedLoop(config, connectome=connectome, network=net)
     traj = loop.run()
     traj.config["experiment"] = {
@@ -120,7 +105,7 @@ def replay_run(path: str | Path):
         cfg.pop(k, None)
     config = LoopConfig.from_dict(cfg, where=str(path))
     connectome, net = base_network(config)
-    net = _own_params(parse_list(exp["perturbations"], f"{path} perturbations").apply(net, seed=exp["seed"]))
+    net = parse_list(exp["perturbations"], f"{path} perturbations").apply(net, seed=exp["seed"])
     rerun = ClosedLoop(config, connectome=connectome, network=net).run(saved.t_s[-1] if saved.n_ticks else 0.0)
     return saved, rerun
 
@@ -162,7 +147,7 @@ def preflight(spec: ExperimentSpec) -> None:
     for cond in spec.conditions:
         config = spec.loop_config(cond, spec.seeds[0])
         connectome, net = base_network(config)
-        perturbed = _own_params(cond.perturbation.apply(net, seed=config.seed))
+        perturbed = cond.perturbation.apply(net, seed=config.seed)
         key = json.dumps(config.replace(seed=0).to_dict(), sort_keys=True, default=str)
         if key not in built:
             ClosedLoop(config.replace(n_robots=1), connectome=connectome, network=perturbed)

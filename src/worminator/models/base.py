@@ -80,6 +80,13 @@ class NeuronModel(ABC):
         rows = slice(None) if instances is None else instances
         target[rows, local_index] = np.asarray(value, dtype=target.dtype)
 
+    def silenced(self, params: dict[str, np.ndarray], local_index: np.ndarray) -> dict[str, np.ndarray]:
+        """New parameter arrays in which the cells ``local_index`` never fire (ablation).
+
+        Never modifies ``params``: networks share them with the network they came from.
+        """
+        raise NotImplementedError(f"model {self.name!r} does not support ablation")
+
     def randomize(self, params: dict, state: dict, rng: np.random.Generator) -> None:
         """Draw a random sub-threshold initial state (a source of variation between instances).
 

@@ -99,6 +99,12 @@ class BusbiceModel(NeuronModel):
         draw = rng.integers(-thr, thr + 1, size=acc.shape)
         acc[...] = np.where(params["can_fire"], draw, 0)
 
+    def silenced(self, params, local_index):
+        out = dict(params)
+        out["can_fire"] = params["can_fire"].copy()
+        out["can_fire"][local_index] = False
+        return out
+
     def activity(self, params, state):
         """|acc| / threshold, clipped to [0, 1] (1: at or past the firing threshold)."""
         return np.minimum(np.abs(state["acc"]) / params["threshold"], 1.0).astype(np.float32)

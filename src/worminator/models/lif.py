@@ -84,6 +84,12 @@ class LIFModel(NeuronModel):
         lo, hi = params["v_reset_mv"], params["v_threshold_mv"]
         state["v"][...] = lo + (hi - lo) * rng.random(state["v"].shape)
 
+    def silenced(self, params, local_index):
+        out = dict(params)
+        out["v_threshold_mv"] = params["v_threshold_mv"].copy()
+        out["v_threshold_mv"][local_index] = np.inf
+        return out
+
     def activity(self, params, state):
         """(v - v_rest) / (v_threshold - v_rest), clipped to [0, 1]."""
         span = params["v_threshold_mv"] - params["v_rest_mv"]
