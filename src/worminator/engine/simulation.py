@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from worminator.engine.electrodes import Record, Schedule, Stimulus, fire_csr
+from worminator.engine.fire_pack import pack_fire_events
 from worminator.engine.kernels import chosen_sets_csr, deliver, deliver_serial, empty3
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
@@ -27,6 +28,7 @@ from worminator.models.busbice import (
     run_busbice_serial,
 )
 from worminator.models.lif import LIFModel, run_lif
+from worminator.models.lif_lanes import run_lif_lanes
 
 #: batches at least this wide use the lane-parallel (SIMD across instances) busbice kernel.
 LANE_KERNEL_MIN_BATCH = 16
@@ -354,13 +356,14 @@ class Simulation:
     def _advance_fused_lif(self, n_ticks, fire_events, record_cells, want_fired):
         B, N = self.n_instances, self.network.n_cells
         p, st = self.network.populations[0].params, self._state[0]
-        shared_ptr, shared_cell, inst_ptr, inst_cell = fire_csr(n_ticks, B, fire_events)
+        shared_ptr, shared_cell, inst_ptr, inst_cell = pack_fire_events(n_ticks, B, fire_events)
         rec = record_cells if record_cells is not None else np.zeros(0, np.int64)
         rec_v = np.zeros((n_ticks, B, rec.size)) if record_cells is not None else empty3(np.float64)
         need_spikes = want_fired or self.network.readout is not None
         rec_spikes = np.zeros((n_ticks, B, N), bool) if need_spikes else empty3(np.bool_)
         counts = np.zeros((B, N), np.int64)
-        run_lif(st["v"], st["i_ext"], st["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
+        kernel = run_lif_lanes if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel else run_lif
+        kernel(st["v"], st["i_ext"], st["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
                 p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
                 self.network.indptr, self.network.post, self.network.weight,
                 shared_ptr, shared_cell, inst_ptr, inst_cell, rec, rec_v, rec_spikes, counts)
@@ -378,7 +381,7 @@ class Simulation:
         pop = self.network.populations[0]
         model: BusbiceModel = pop.model
         acc = self._state[0]["acc"]
-        shared_ptr, shared_cell, inst_ptr, inst_cell = fire_csr(n_ticks, B, fire_events)
+        shared_ptr, shared_cell, inst_ptr, inst_cell = pack_fire_events(n_ticks, B, fire_events)
         inj_t = [np.repeat(on, s.cells.size) for on, s in inject]
         inj_c = [np.tile(s.cells, on.size) for on, s in inject]
         inj_v = [np.full(on.size * s.cells.size, int(round(s.value)), np.int64) for on, s in inject]

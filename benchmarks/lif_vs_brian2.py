@@ -1,0 +1,287 @@
+"""The lif model on the C. elegans graph: Worminator vs Brian2, same network, same input.
+
+Both run the bundled ``celegans`` connectome with the same LIF parameters (exact exponential
+integration, threshold ``v > v_th``, reset, refractoriness, delta synapses
+``v_post += w * scale``) and the same electrode schedule: per instance and tick, with
+probability ``--p-stim``, the nose-touch or the food set fires by electrode (a
+SpikeGeneratorGroup feeding the electrode cells' out-synapses in Brian2). A batch of B
+instances is, in Brian2, B copies of the network as one NeuronGroup and one Synapses. Our
+tick follows Brian2's schedule (groups, thresholds, synapses, resets), so spike counts
+should agree exactly; the script checks and prints the agreement per mode.
+
+Brian2 runs in its runtime modes (numpy, cython) and as ``cpp_standalone`` (its fastest; single-threaded
+and with OpenMP over all cores, the faster counting); for standalone the code generation and
+compilation ("build") is timed apart from the simulation ("run", Brian2's own measurement
+of the C++ main loop). Our figure is the whole ``Simulation.run`` call (schedule packing
+included) after a warm-up call. All in one process; needs ``.venv-bench``
+(``bash benchmarks/setup_env.sh``):
+
+    .venv-bench/bin/python benchmarks/lif_vs_brian2.py                 # B = 1, 64, 1024
+    .venv-bench/bin/python benchmarks/lif_vs_brian2.py --batches 1 64 --ticks 500 --modes cython cpp_standalone
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import FOOD, TOUCH, Timer, load_connectome, machine_line  # noqa: E402
+
+MODES = ("numpy", "cython", "cpp_standalone")
+
+
+# -- the input ------------------------------------------------------------------------------
+def electrode_events(network, n_instances, n_ticks, p_stim, p_touch, seed):
+    """(tick, cell, instance) int64 arrays, ordered by (tick, instance): per instance and
+    tick, with probability p_stim, the touch set (p_touch) or else the food set."""
+    touch = np.array([network.index[c] for c in TOUCH if c in network.index], np.int64)
+    food = np.array([network.index[c] for c in FOOD if c in network.index], np.int64)
+    rng = np.random.default_rng(seed)
+    stim = rng.random((n_ticks, n_instances)) < p_stim
+    is_touch = rng.random((n_ticks, n_instances)) < p_touch
+    ticks, cells, insts = [], [], []
+    for t, b in zip(*np.nonzero(stim), strict=True):
+        s = touch if is_touch[t, b] else food
+        ticks.append(np.full(s.size, t))
+        cells.append(s)
+        insts.append(np.full(s.size, b))
+    if not ticks:
+        z = np.zeros(0, np.int64)
+        return z, z, z
+    return (np.concatenate(ticks).astype(np.int64), np.concatenate(cells).astype(np.int64),
+            np.concatenate(insts).astype(np.int64))
+
+
+# -- ours -----------------------------------------------------------------------------------
+def run_worminator(network, n_instances, n_ticks, events, repeats):
+    from worminator.engine import Schedule, Simulation
+
+    tick, cell, inst = events
+    timer = Timer()
+    counts = None
+    for r in range(repeats + 1):  # the first call warms up (loads or compiles the kernel)
+        sim = Simulation(network, n_instances)
+        schedule = Schedule(tick, cell, inst)
+        t0 = time.perf_counter()
+        sim.run(n_ticks, schedule, record=False)
+        elapsed = time.perf_counter() - t0
+        if r:
+            timer.samples.append(elapsed)
+        counts = sim.spike_count.copy()
+    return counts, timer
+
+
+# -- Brian2 ---------------------------------------------------------------------------------
+def _lif_params(network):
+    p = network.populations[0].params
+    out = {}
+    for k in ("tau_m_s", "v_rest_mv", "v_reset_mv", "v_threshold_mv", "r_m_mohm", "refractory_s", "weight_scale_mv"):
+        vals = np.unique(p[k])
+        if vals.size != 1:
+            raise SystemExit(f"this benchmark assumes one value of {k} for every cell")
+        out[k] = float(vals[0])
+    return out
+
+
+def build_brian2(network, n_instances, n_ticks, events, dt_s, unless_refractory=False):
+    """The Brian2 network (objects in the current scope); returns (net, spike monitor)."""
+    import brian2 as b2
+
+    n = network.n_cells
+    p = _lif_params(network)
+    if unless_refractory:
+        # Brian2's flag also makes every write to v conditional on not_refractory, synaptic
+        # ones included: refractory cells ignore input (our kernel adds it; spikes differ)
+        eqs = """
+        dv/dt = (v_rest - v + r_m * i_ext) / tau_m : 1 (unless refractory)
+        i_ext : 1
+        """
+    else:
+        # what the flag does to the equation, without the conditional write: no integration
+        # while refractory, synaptic input still lands (our kernel's rule)
+        eqs = """
+        dv/dt = int(not_refractory) * (v_rest - v + r_m * i_ext) / tau_m : 1
+        i_ext : 1
+        """
+    namespace = {"v_rest": p["v_rest_mv"], "r_m": p["r_m_mohm"], "tau_m": p["tau_m_s"] * b2.second,
+                 "v_th": p["v_threshold_mv"], "v_reset": p["v_reset_mv"]}
+    group = b2.NeuronGroup(n_instances * n, eqs, threshold="v > v_th", reset="v = v_reset",
+                           refractory=p["refractory_s"] * b2.second, method="exact", namespace=namespace,
+                           name="cells")
+    group.v = p["v_rest_mv"]
+    # B copies of the edges; w * scale is the same product our kernel forms per delivery
+    pre = np.asarray(network.pre, np.int64)
+    post = np.asarray(network.post, np.int64)
+    w = np.asarray(network.weight, np.float64) * p["weight_scale_mv"]
+    offs = (np.arange(n_instances, dtype=np.int64) * n)[:, None]
+    syn = b2.Synapses(group, group, "w : 1", on_pre="v_post += w", name="synapses")
+    syn.connect(i=(pre[None, :] + offs).ravel(), j=(post[None, :] + offs).ravel())
+    syn.w = np.tile(w, n_instances)
+    objects = [group, syn]
+    tick, cell, inst = events
+    if tick.size:
+        # electrode: generator index b*N + s fires at tick t; its synapses are s's out-edges
+        gen_index = inst * n + cell
+        gen = b2.SpikeGeneratorGroup(n_instances * n, gen_index, tick * dt_s * b2.second, name="electrodes")
+        cells_used = np.unique(cell)
+        sel = np.isin(pre, cells_used)
+        e_pre, e_post, e_w = pre[sel], post[sel], w[sel]
+        esyn = b2.Synapses(gen, group, "w : 1", on_pre="v_post += w", name="electrode_synapses")
+        esyn.connect(i=(e_pre[None, :] + offs).ravel(), j=(e_post[None, :] + offs).ravel())
+        esyn.w = np.tile(e_w, n_instances)
+        objects += [gen, esyn]
+    monitor = b2.SpikeMonitor(group, record=False, name="spikes")
+    objects.append(monitor)
+    return b2.Network(*objects), monitor
+
+
+def run_brian2_runtime(target, network, n_instances, n_ticks, events, dt_s, unless_refractory=False):
+    import brian2 as b2
+
+    b2.prefs.codegen.target = target
+    b2.defaultclock.dt = dt_s * b2.second
+    t0 = time.perf_counter()
+    net, monitor = build_brian2(network, n_instances, n_ticks, events, dt_s, unless_refractory)
+    setup = time.perf_counter() - t0
+    # a zero-length run prepares the code objects (cython: compiles them, or loads them from
+    # Brian2's cache) outside the timed run
+    t0 = time.perf_counter()
+    net.run(0 * b2.second, namespace={})
+    build = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    net.run(n_ticks * dt_s * b2.second, namespace={})
+    run = time.perf_counter() - t0
+    counts = np.asarray(monitor.count[:], np.int64).reshape(n_instances, network.n_cells)
+    return counts, {"setup_s": setup, "build_s": build, "run_s": run}
+
+
+def run_brian2_standalone(network, n_instances, n_ticks, events, dt_s, threads, workdir, unless_refractory=False):
+    import brian2 as b2
+
+    b2.set_device("cpp_standalone", build_on_run=False, directory=None)
+    b2.prefs.devices.cpp_standalone.openmp_threads = threads
+    b2.defaultclock.dt = dt_s * b2.second
+    try:
+        t0 = time.perf_counter()
+        net, monitor = build_brian2(network, n_instances, n_ticks, events, dt_s, unless_refractory)
+        net.run(n_ticks * dt_s * b2.second, namespace={})
+        setup = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        b2.device.build(directory=workdir, compile=True, run=False, clean=True)
+        build = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        b2.device.run(directory=workdir, with_output=False, run_args=[])
+        wall = time.perf_counter() - t0
+        counts = np.asarray(monitor.count[:], np.int64).reshape(n_instances, network.n_cells)
+        run = float(b2.device._last_run_time)
+    finally:
+        b2.device.reinit()
+        b2.device.activate()
+        b2.set_device("runtime")
+    return counts, {"setup_s": setup, "build_s": build, "run_s": run, "process_s": wall}
+
+
+def agreement(ours, theirs):
+    same = np.all(ours == theirs, axis=1)
+    return {"instances_identical": int(same.sum()), "instances": int(same.size),
+            "spikes_ours": int(ours.sum()), "spikes_brian2": int(theirs.sum()),
+            "cells_differing": int((ours != theirs).sum())}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--connectome", default="celegans")
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024])
+    ap.add_argument("--ticks", type=int, default=1000, help="ticks of dt (1 ms) per run")
+    ap.add_argument("--numpy-max-batch", type=int, default=64,
+                    help="skip Brian2's numpy mode above this batch (it takes minutes)")
+    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    ap.add_argument("--p-stim", type=float, default=0.2, help="probability of an electrode set per instance and tick")
+    ap.add_argument("--p-touch", type=float, default=0.5)
+    ap.add_argument("--repeats", type=int, default=5, help="timed calls of ours (best reported)")
+    ap.add_argument("--threads", type=int, default=os.cpu_count(), help="threads for ours")
+    ap.add_argument("--standalone-threads", type=int, nargs="+", default=sorted({1, os.cpu_count() or 1}),
+                    help="Brian2 cpp_standalone OpenMP thread counts to try (1: no OpenMP); the best counts")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--unless-refractory", action="store_true",
+                    help="Brian2 equation with the (unless refractory) flag: it also blocks synaptic input to "
+                         "refractory cells, which our lif rule lets through, so spike counts differ (same work)")
+    ap.add_argument("--json", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    import brian2 as b2
+    import numba
+
+    from worminator.engine import compile_network
+
+    numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
+    b2.prefs.logging.console_log_level = "WARNING"
+    connectome, source = load_connectome(args.connectome)
+    network = compile_network(connectome, "lif")
+    dt_s = network.dt_s
+    print(f"# lif vs Brian2 {b2.__version__}: {source} ({network.n_cells} cells, {network.n_edges} edges), "
+          f"{args.ticks} ticks of {dt_s * 1e3:g} ms, electrode sets with p={args.p_stim} per instance-tick")
+    print("# " + machine_line())
+    results = []
+    workroot = Path(tempfile.mkdtemp(prefix="wm-brian2-"))
+    try:
+        for B in args.batches:
+            events = electrode_events(network, B, args.ticks, args.p_stim, args.p_touch, args.seed)
+            ours, timer = run_worminator(network, B, args.ticks, events, args.repeats)
+            row = {"batch": B, "ticks": args.ticks, "events": int(events[0].size),
+                   "ours_best_s": timer.best, "ours_median_s": timer.median, "brian2": {}}
+            print(f"B={B:5d}  worminator: {timer.best * 1e3:10.1f} ms  (median {timer.median * 1e3:.1f}; "
+                  f"{B * args.ticks / timer.best / 1e6:.2f} M instance-ticks/s; {int(ours.sum())} spikes)")
+            for mode in args.modes:
+                if mode == "numpy" and B > args.numpy_max_batch:
+                    print(f"B={B:5d}  brian2 numpy: skipped (--numpy-max-batch {args.numpy_max_batch})")
+                    continue
+                variants = ([(f"cpp_standalone/{n}t", n) for n in args.standalone_threads]
+                            if mode == "cpp_standalone" else [(mode, None)])
+                for label, n_threads in variants:
+                    b2.start_scope()
+                    if mode == "cpp_standalone":
+                        # openmp_threads 0 = Brian2's plain single-threaded code
+                        counts, t = run_brian2_standalone(network, B, args.ticks, events, dt_s,
+                                                          0 if n_threads == 1 else n_threads,
+                                                          str(workroot / f"standalone_{B}_{n_threads}"),
+                                                          args.unless_refractory)
+                    else:
+                        counts, t = run_brian2_runtime(mode, network, B, args.ticks, events, dt_s,
+                                                       args.unless_refractory)
+                    agree = agreement(ours, counts)
+                    t["agreement"] = agree
+                    t["ratio"] = t["run_s"] / timer.best
+                    row["brian2"][label] = t
+                    extra = f"; build {t['build_s']:.1f} s" if t["build_s"] > 0.05 else ""
+                    print(f"B={B:5d}  brian2 {label:18s} {t['run_s'] * 1e3:10.1f} ms run{extra}; "
+                          f"ours is {t['ratio']:.1f}x faster; spike counts identical in "
+                          f"{agree['instances_identical']}/{agree['instances']} instances "
+                          f"({agree['spikes_ours']} vs {agree['spikes_brian2']} spikes)")
+            if row["brian2"]:
+                best_mode = min(row["brian2"], key=lambda m: row["brian2"][m]["run_s"])
+                row["best_brian2_mode"] = best_mode
+                row["ratio_to_best"] = row["brian2"][best_mode]["run_s"] / timer.best
+                print(f"B={B:5d}  => ours vs Brian2's best ({best_mode}): {row['ratio_to_best']:.1f}x")
+            results.append(row)
+    finally:
+        shutil.rmtree(workroot, ignore_errors=True)
+    print(f"# load average after: {machine_line().rsplit('load average ', 1)[1]}")
+    if args.json:
+        args.json.write_text(json.dumps({"connectome": source, "machine": machine_line(), "results": results},
+                                        indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,239 @@
+"""Lane-parallel kernel of the lif model for wide batches: SIMD across blocks of instances.
+
+The same tick as :func:`worminator.models.lif.run_lif`, operation for operation, so results
+are bit-identical: a block of LANE_BLOCK = 64 instances keeps each cell's v as one row of 64
+doubles (instances innermost) and which lanes fired as one 64-bit mask per cell.
+
+1. integrate every cell (held where refractory) and set its fired mask;
+2. each cell pulls its fired in-edges, pre cells ascending, one masked vector add per edge
+   (``v += w where fired[pre]``): the additions reach each target in the order the
+   event-driven kernel makes them (fired cells ascending, out-edges in CSR order), and a lane
+   whose pre did not fire is left untouched, so the floating-point sums are the same;
+3. electrode-fired cells deliver per lane, in the order of the electrode set;
+4. fired cells reset and start their refractory period.
+
+The vector code is LLVM IR through numba intrinsics, as in the busbice lane kernel (whose
+helpers it shares): plain numba loops over rows need run-time aliasing checks per row.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
+
+from worminator.models.busbice import (
+    _I64,
+    LANE_BLOCK,
+    _bits,
+    _lanes,
+    _row_ptr,
+    _splat,
+    _thread_pool,
+    n_lane_blocks,
+)
+from worminator.models.electrode_sets import electrode_set
+
+
+def _align(vty):
+    el = vty.element
+    return 8 if isinstance(el, ir.DoubleType) else el.width // 8
+
+
+def _vload(builder, ptr):
+    return builder.load(ptr, align=_align(ptr.type.pointee))
+
+
+def _vstore(builder, value, ptr):
+    builder.store(value, ptr, align=_align(value.type))
+
+
+@intrinsic
+def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes):
+    """Row i: refractory lanes count down and hold v; the others integrate exactly,
+    v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits,
+    within ``lanes``)."""
+    sig = types.void(v, refractory, fired, v_inf, i, decay, threshold, lanes)
+
+    def codegen(context, builder, sig, args):
+        v_a = context.make_array(sig.args[0])(context, builder, args[0])
+        r_a = context.make_array(sig.args[1])(context, builder, args[1])
+        f_a = context.make_array(sig.args[2])(context, builder, args[2])
+        vi_a = context.make_array(sig.args[3])(context, builder, args[3])
+        i = args[4]
+        fv = _lanes(context, sig.args[0].dtype)
+        rv = _lanes(context, sig.args[1].dtype)
+        rp = _row_ptr(builder, r_a, i, rv)
+        r = _vload(builder, rp)
+        busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * LANE_BLOCK))
+        _vstore(builder, builder.select(busy, builder.sub(r, ir.Constant(rv, [1] * LANE_BLOCK)), r), rp)
+        vp = _row_ptr(builder, v_a, i, fv)
+        old = _vload(builder, vp)
+        vinf = _vload(builder, _row_ptr(builder, vi_a, i, fv))
+        x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), _splat(builder, args[5], fv)))
+        _vstore(builder, builder.select(busy, old, x), vp)
+        fire = builder.and_(builder.not_(busy), builder.fcmp_ordered(">", x, _splat(builder, args[6], fv)))
+        bits = builder.and_(builder.bitcast(fire, _I64), args[7])
+        builder.store(bits, builder.gep(f_a.data, [i]))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
+    """v[i] += in_w[k] in the lanes where in_pre[k] fired, for k in lo..hi-1 in order.
+    In-edges whose pre fired in no lane are dropped first (scratch ``masks``, ``weights``,
+    at least hi - lo long): they would add nothing."""
+    sig = types.void(v, fired, in_pre, in_w, lo, hi, i, masks, weights)
+
+    def codegen(context, builder, sig, args):
+        v_a = context.make_array(sig.args[0])(context, builder, args[0])
+        f_a = context.make_array(sig.args[1])(context, builder, args[1])
+        pre_a = context.make_array(sig.args[2])(context, builder, args[2])
+        w_a = context.make_array(sig.args[3])(context, builder, args[3])
+        m_a = context.make_array(sig.args[7])(context, builder, args[7])
+        ws_a = context.make_array(sig.args[8])(context, builder, args[8])
+        lo, hi, i = args[4], args[5], args[6]
+        fv = _lanes(context, sig.args[0].dtype)
+        count = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
+        with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
+            k = builder.add(lo, loop.index)
+            bits = builder.load(builder.gep(f_a.data, [builder.load(builder.gep(pre_a.data, [k]))]))
+            n = builder.load(count)
+            builder.store(bits, builder.gep(m_a.data, [n]))
+            builder.store(builder.load(builder.gep(w_a.data, [k])), builder.gep(ws_a.data, [n]))
+            live = builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(_I64, 0)), _I64)
+            builder.store(builder.add(n, live), count)
+        vp = _row_ptr(builder, v_a, i, fv)
+        slot = cgutils.alloca_once(builder, fv)
+        builder.store(_vload(builder, vp), slot)
+        with cgutils.for_range(builder, builder.load(count)) as loop:
+            m = _bits(builder, builder.load(builder.gep(m_a.data, [loop.index])))
+            cur = builder.load(slot)
+            w = _splat(builder, builder.load(builder.gep(ws_a.data, [loop.index])), fv)
+            builder.store(builder.select(m, builder.fadd(cur, w), cur), slot)
+        _vstore(builder, builder.load(slot), vp)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lif_reset(typingctx, v, refractory, count, bits, i, v_reset, hold):
+    """In the lanes of ``bits``: v[i] = v_reset, refractory[i] = hold, count[i] += 1."""
+    sig = types.void(v, refractory, count, bits, i, v_reset, hold)
+
+    def codegen(context, builder, sig, args):
+        v_a = context.make_array(sig.args[0])(context, builder, args[0])
+        r_a = context.make_array(sig.args[1])(context, builder, args[1])
+        c_a = context.make_array(sig.args[2])(context, builder, args[2])
+        m = _bits(builder, args[3])
+        i = args[4]
+        fv = _lanes(context, sig.args[0].dtype)
+        rv = _lanes(context, sig.args[1].dtype)
+        cv = _lanes(context, sig.args[2].dtype)
+        vp = _row_ptr(builder, v_a, i, fv)
+        _vstore(builder, builder.select(m, _splat(builder, args[5], fv), _vload(builder, vp)), vp)
+        rp = _row_ptr(builder, r_a, i, rv)
+        hold = context.cast(builder, args[6], sig.args[6], sig.args[1].dtype)
+        _vstore(builder, builder.select(m, _splat(builder, hold, rv), _vload(builder, rp)), rp)
+        cp = _row_ptr(builder, c_a, i, cv)
+        _vstore(builder, builder.add(_vload(builder, cp), builder.zext(m, cv)), cp)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
+                         refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
+                         inst_cell, rec_cells, rec_v, rec_spikes, spike_count):
+    """Blocks blk_lo..blk_hi-1 of LANE_BLOCK instances, all ticks; arguments as run_lif."""
+    n_ticks = shared_ptr.shape[0] - 1
+    n_inst, n_cells = v.shape
+    n_edges = post.shape[0]
+    # delivered amounts, the same products the event-driven kernel forms; in-edges by post,
+    # pre ascending (a stable counting sort of the CSR, which is ordered by pre)
+    out_w = np.empty(n_edges, dtype=np.float64)
+    in_ptr = np.zeros(n_cells + 1, dtype=np.int64)
+    for e in range(n_edges):
+        out_w[e] = weight_scale[post[e]] * weight[e]
+        in_ptr[post[e] + 1] += 1
+    max_in = 1
+    for i in range(n_cells):
+        max_in = max(max_in, in_ptr[i + 1])
+        in_ptr[i + 1] += in_ptr[i]
+    fill = in_ptr[:-1].copy()
+    in_pre = np.empty(n_edges, dtype=np.int64)
+    in_w = np.empty(n_edges, dtype=np.float64)
+    for j in range(n_cells):
+        for e in range(indptr[j], indptr[j + 1]):
+            q = fill[post[e]]
+            in_pre[q] = j
+            in_w[q] = out_w[e]
+            fill[post[e]] = q + 1
+    for blk in range(blk_lo, blk_hi):
+        b0 = blk * LANE_BLOCK
+        n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
+        lanes = np.int64(-1) if n_lanes == 64 else (np.int64(1) << n_lanes) - 1
+        vb = np.zeros((n_cells, LANE_BLOCK), dtype=np.float64)
+        refr = np.zeros((n_cells, LANE_BLOCK), dtype=np.int64)
+        v_inf = np.zeros((n_cells, LANE_BLOCK), dtype=np.float64)
+        count = np.zeros((n_cells, LANE_BLOCK), dtype=np.int64)
+        for i in range(n_cells):
+            for l in range(n_lanes):
+                vb[i, l] = v[b0 + l, i]
+                refr[i, l] = refractory_left[b0 + l, i]
+                v_inf[i, l] = v_rest[i] + r_m[i] * i_ext[b0 + l, i]
+        fired = np.zeros(n_cells, dtype=np.int64)
+        masks = np.empty(max_in, dtype=np.int64)
+        weights = np.empty(max_in, dtype=np.float64)
+        mark = np.zeros(n_cells, dtype=np.bool_)
+        stim_list = np.empty(n_cells, dtype=np.int64)
+        for t in range(n_ticks):
+            for i in range(n_cells):
+                _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], lanes)
+            for i in range(n_cells):
+                _lif_pull(vb, fired, in_pre, in_w, in_ptr[i], in_ptr[i + 1], i, masks, weights)
+            # electrode-fired cells deliver, per instance, in the order of its set
+            for l in range(n_lanes):
+                n_stim = electrode_set(t, b0 + l, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, mark,
+                                       stim_list)
+                for k in range(n_stim):
+                    s = stim_list[k]
+                    for e in range(indptr[s], indptr[s + 1]):
+                        vb[post[e], l] += out_w[e]
+            for i in range(n_cells):
+                bits = fired[i]
+                if bits != 0:
+                    _lif_reset(vb, refr, count, bits, i, v_reset[i], refractory_ticks[i] - 1)
+                    if rec_spikes.shape[0] > 0:
+                        for l in range(n_lanes):
+                            if (bits >> l) & 1:
+                                rec_spikes[t, b0 + l, i] = True
+            if rec_v.shape[0] > 0:
+                for l in range(n_lanes):
+                    for r in range(rec_cells.shape[0]):
+                        rec_v[t, b0 + l, r] = vb[rec_cells[r], l]
+        for i in range(n_cells):
+            for l in range(n_lanes):
+                v[b0 + l, i] = vb[i, l]
+                refractory_left[b0 + l, i] = refr[i, l]
+                spike_count[b0 + l, i] += count[i, l]
+
+
+def run_lif_lanes(v, *args):
+    """:func:`worminator.models.lif.run_lif` (same arguments and results) for wide batches:
+    blocks of LANE_BLOCK instances, split over threads (GIL-free kernels)."""
+    n = int(n_lane_blocks(v.shape[0]))
+    k = min(n, nb.get_num_threads())
+    if k <= 1:
+        _run_lif_lanes_range(0, n, v, *args)
+        return
+    pool = _thread_pool()
+    futures = [pool.submit(_run_lif_lanes_range, c * n // k, (c + 1) * n // k, v, *args) for c in range(k)]
+    for f in futures:
+        f.result()
