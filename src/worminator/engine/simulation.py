@@ -359,18 +359,16 @@ class Simulation:
         shared_ptr, shared_cell, inst_ptr, inst_cell = pack_fire_events(n_ticks, B, fire_events)
         rec = record_cells if record_cells is not None else np.zeros(0, np.int64)
         rec_v = np.zeros((n_ticks, B, rec.size)) if record_cells is not None else empty3(np.float64)
-        need_spikes = want_fired or self.network.readout is not None
-        rec_spikes = np.zeros((n_ticks, B, N), bool) if need_spikes else empty3(np.bool_)
+        rec_spikes = np.zeros((n_ticks, B, N), bool) if want_fired else empty3(np.bool_)
         counts = np.zeros((B, N), np.int64)
+        # the readout (fired cells of each list per tick) is counted in the kernel
+        motor = np.zeros((n_ticks, B, 2))
         kernel = run_lif_lanes if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel else run_lif
         kernel(st["v"], st["i_ext"], st["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
-                p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
-                self.network.indptr, self.network.post, self.network.weight,
-                shared_ptr, shared_cell, inst_ptr, inst_cell, rec, rec_v, rec_spikes, counts)
-        motor = np.zeros((n_ticks, B, 2))
-        if self.network.readout is not None:
-            motor[:, :, 0] = rec_spikes[:, :, self._left].sum(axis=2)
-            motor[:, :, 1] = rec_spikes[:, :, self._right].sum(axis=2)
+               p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
+               self.network.indptr, self.network.post, self.network.weight,
+               shared_ptr, shared_cell, inst_ptr, inst_cell, rec, rec_v, rec_spikes, counts,
+               self._left, self._right, motor if self.network.readout is not None else empty3(np.float64))
         self.spike_count = counts
         self.tick += n_ticks
         return {"state": rec_v if record_cells is not None else None,

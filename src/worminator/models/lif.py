@@ -138,10 +138,18 @@ def run_lif(
     rec_v,  # (T, B, R) float64 or (0, 0, 0)
     rec_spikes,  # (T, B, N) bool or (0, 0, 0)
     spike_count,  # (B, N) int64 out: spikes per cell over the run
+    left,  # (nl,) int64 motor readout cells
+    right,  # (nr,) int64
+    motor,  # (T, B, 2) float64 out or (0, 0, 0): fired cells of left / right per tick
 ):
     """Fused multi-tick LIF for networks that are entirely lif (see module docstring)."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
+    side = np.zeros((n_cells, 2), dtype=np.int64)  # how often each cell is listed left / right
+    for k in range(left.shape[0]):
+        side[left[k], 0] += 1
+    for k in range(right.shape[0]):
+        side[right[k], 1] += 1
     for b in nb.prange(n_inst):
         vb = v[b]
         fired_list = np.empty(n_cells, dtype=np.int64)
@@ -169,13 +177,20 @@ def run_lif(
                 s = stim_list[k]
                 for e in range(indptr[s], indptr[s + 1]):
                     vb[post[e]] += weight_scale[post[e]] * weight[e]
+            n_left = 0
+            n_right = 0
             for k in range(n_fired):
                 j = fired_list[k]
                 vb[j] = v_reset[j]
                 refractory_left[b, j] = refractory_ticks[j] - 1
                 spike_count[b, j] += 1
+                n_left += side[j, 0]
+                n_right += side[j, 1]
                 if rec_spikes.shape[0] > 0:
                     rec_spikes[t, b, j] = True
+            if motor.shape[0] > 0:
+                motor[t, b, 0] = n_left
+                motor[t, b, 1] = n_right
             if rec_v.shape[0] > 0:
                 for r in range(rec_cells.shape[0]):
                     rec_v[t, b, r] = vb[rec_cells[r]]

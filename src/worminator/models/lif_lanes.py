@@ -147,10 +147,30 @@ def _lif_reset(typingctx, v, refractory, count, bits, i, v_reset, hold):
     return sig, codegen
 
 
+@intrinsic
+def _lanes_count(typingctx, fired, rows, out):
+    """out[:] = per lane, how many of the cells ``rows`` (repeats count) fired."""
+    sig = types.void(fired, rows, out)
+
+    def codegen(context, builder, sig, args):
+        f_a = context.make_array(sig.args[0])(context, builder, args[0])
+        r_a = context.make_array(sig.args[1])(context, builder, args[1])
+        o_a = context.make_array(sig.args[2])(context, builder, args[2])
+        ov = _lanes(context, sig.args[2].dtype)
+        slot = cgutils.alloca_once_value(builder, ir.Constant(ov, [0] * LANE_BLOCK))
+        with cgutils.for_range(builder, cgutils.unpack_tuple(builder, r_a.shape)[0]) as loop:
+            m = _bits(builder, builder.load(builder.gep(f_a.data, [builder.load(builder.gep(r_a.data, [loop.index]))])))
+            builder.store(builder.add(builder.load(slot), builder.zext(m, ov)), slot)
+        _vstore(builder, builder.load(slot), builder.bitcast(o_a.data, ov.as_pointer()))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
-                         inst_cell, rec_cells, rec_v, rec_spikes, spike_count):
+                         inst_cell, rec_cells, rec_v, rec_spikes, spike_count, left, right, motor):
     """Blocks blk_lo..blk_hi-1 of LANE_BLOCK instances, all ticks; arguments as run_lif."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
@@ -193,6 +213,8 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
         weights = np.empty(max_in, dtype=np.float64)
         mark = np.zeros(n_cells, dtype=np.bool_)
         stim_list = np.empty(n_cells, dtype=np.int64)
+        total_l = np.zeros(LANE_BLOCK, dtype=np.int64)
+        total_r = np.zeros(LANE_BLOCK, dtype=np.int64)
         for t in range(n_ticks):
             for i in range(n_cells):
                 _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], lanes)
@@ -214,6 +236,12 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
                         for l in range(n_lanes):
                             if (bits >> l) & 1:
                                 rec_spikes[t, b0 + l, i] = True
+            if motor.shape[0] > 0:
+                _lanes_count(fired, left, total_l)
+                _lanes_count(fired, right, total_r)
+                for l in range(n_lanes):
+                    motor[t, b0 + l, 0] = total_l[l]
+                    motor[t, b0 + l, 1] = total_r[l]
             if rec_v.shape[0] > 0:
                 for l in range(n_lanes):
                     for r in range(rec_cells.shape[0]):
