@@ -77,6 +77,7 @@
     try { msg = JSON.parse(text); } catch (e) { return; }
     if (msg.type === "hello") onHello(msg);
     else if (msg.type === "status") onStatus(msg);
+    else if (msg.type === "error" && msg.request === "ablate") { pendingAblations.clear(); note(`ablate: ${msg.message}`, "error"); }
     else if (msg.type === "error") note(`${msg.request ? msg.request + ": " : ""}${msg.message}`, "error");
     else if (msg.type === "ack") onAck(msg);
   }
@@ -145,7 +146,11 @@
       if (table1.has(g)) label.className = "table1";
       const box = document.createElement("input");
       box.type = "checkbox"; box.dataset.group = g; box.checked = h.ablated.includes(g);
-      box.addEventListener("change", () => send({ type: "ablate", target: g, on: box.checked }));
+      box.addEventListener("change", () => {
+        // until the run reports the toggle, a status sent before it must not undo the box
+        pendingAblations.set(g, box.checked);
+        send({ type: "ablate", target: g, on: box.checked });
+      });
       const name = document.createElement("span");
       name.textContent = table1.has(g) ? `Table 1: ${TABLE1_LABELS[g] || g.replace("table1-", "")}` : g;
       const count = document.createElement("span"); count.className = "count"; count.textContent = h.groups[g].length;
@@ -155,13 +160,21 @@
     el.ablations.replaceChildren(...nodes);
   }
 
+  const pendingAblations = new Map();  // group -> state the user asked for, not yet reported
+
   function onStatus(st) {
     if (!st) return;
     S.status = st;
     if (st.resets !== S.resets) { S.resets = st.resets; clearRun(); }
     if (st.removed) S.removed = new Set(st.removed);
     for (const box of el.ablations.querySelectorAll("input[type=checkbox]")) {
-      box.checked = (st.ablated || []).includes(box.dataset.group);
+      const g = box.dataset.group;
+      const on = (st.ablated || []).includes(g);
+      if (pendingAblations.has(g)) {
+        if (pendingAblations.get(g) !== on) continue;
+        pendingAblations.delete(g);
+      }
+      box.checked = on;
     }
     el.pause.textContent = st.paused ? "Resume" : "Pause";
     el.step.disabled = !st.paused;
