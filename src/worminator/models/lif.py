@@ -115,8 +115,10 @@ class LIFModel(NeuronModel):
         state["i_ext"][rows, local_index] += amount
 
 
-@nb.njit(cache=True, parallel=True, boundscheck=False)
-def run_lif(
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _run_lif_range(
+    b_lo,  # instances b_lo..b_hi-1
+    b_hi,
     v,  # (B, N) float64 in/out
     i_ext,  # (B, N) float64
     refractory_left,  # (B, N) int64 in/out
@@ -142,7 +144,8 @@ def run_lif(
     right,  # (nr,) int64
     motor,  # (T, B, 2) float64 out or (0, 0, 0): fired cells of left / right per tick
 ):
-    """Fused multi-tick LIF for networks that are entirely lif (see module docstring)."""
+    """Fused multi-tick LIF for networks that are entirely lif (see module docstring), one
+    instance at a time, event-driven delivery."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
     side = np.zeros((n_cells, 2), dtype=np.int64)  # how often each cell is listed left / right
@@ -150,39 +153,50 @@ def run_lif(
         side[left[k], 0] += 1
     for k in range(right.shape[0]):
         side[right[k], 1] += 1
-    for b in nb.prange(n_inst):
+    # the amount each delivery adds (the product is the same every time it is formed)
+    amount = np.empty(post.shape[0], dtype=np.float64)
+    for e in range(post.shape[0]):
+        amount[e] = weight_scale[post[e]] * weight[e]
+    v_inf = np.empty(n_cells, dtype=np.float64)
+    fires = np.zeros(n_cells, dtype=np.int64)
+    fired_list = np.empty(n_cells, dtype=np.int64)
+    stim_mark = np.zeros(n_cells, dtype=np.bool_)
+    stim_list = np.empty(n_cells, dtype=np.int64)
+    for b in range(b_lo, b_hi):
         vb = v[b]
-        fired_list = np.empty(n_cells, dtype=np.int64)
-        stim_mark = np.zeros(n_cells, dtype=np.bool_)
-        stim_list = np.empty(n_cells, dtype=np.int64)
+        rb = refractory_left[b]
+        for i in range(n_cells):  # i_ext is constant during a fused run
+            v_inf[i] = v_rest[i] + r_m[i] * i_ext[b, i]
         for t in range(n_ticks):
+            # 1-2. integrate (held while refractory), threshold: branch-free, vectorised
+            for i in range(n_cells):
+                r = rb[i]
+                x = v_inf[i] + (vb[i] - v_inf[i]) * decay[i]
+                busy = r > 0
+                rb[i] = r - 1 if busy else r
+                vb[i] = vb[i] if busy else x
+                fires[i] = 0 if busy or not x > v_threshold[i] else 1
             n_fired = 0
             for i in range(n_cells):
-                if refractory_left[b, i] > 0:
-                    refractory_left[b, i] -= 1
-                    continue
-                v_inf = v_rest[i] + r_m[i] * i_ext[b, i]
-                x = v_inf + (vb[i] - v_inf) * decay[i]
-                vb[i] = x
-                if x > v_threshold[i]:
-                    fired_list[n_fired] = i
-                    n_fired += 1
+                fired_list[n_fired] = i
+                n_fired += fires[i]
+            # 3. fired cells deliver, then electrode-fired ones (a set: a cell named twice counts once)
             for k in range(n_fired):
                 j = fired_list[k]
                 for e in range(indptr[j], indptr[j + 1]):
-                    vb[post[e]] += weight_scale[post[e]] * weight[e]
-            # electrode-fired cells deliver too (a set: a cell named twice counts once)
+                    vb[post[e]] += amount[e]
             n_stim = electrode_set(t, b, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, stim_mark, stim_list)
             for k in range(n_stim):
                 s = stim_list[k]
                 for e in range(indptr[s], indptr[s + 1]):
-                    vb[post[e]] += weight_scale[post[e]] * weight[e]
+                    vb[post[e]] += amount[e]
+            # 4. reset, refractory period, counts and readout
             n_left = 0
             n_right = 0
             for k in range(n_fired):
                 j = fired_list[k]
                 vb[j] = v_reset[j]
-                refractory_left[b, j] = refractory_ticks[j] - 1
+                rb[j] = refractory_ticks[j] - 1
                 spike_count[b, j] += 1
                 n_left += side[j, 0]
                 n_right += side[j, 1]
@@ -194,6 +208,23 @@ def run_lif(
             if rec_v.shape[0] > 0:
                 for r in range(rec_cells.shape[0]):
                     rec_v[t, b, r] = vb[rec_cells[r]]
+
+
+def run_lif(v, *args):
+    """:func:`_run_lif_range` over all instances; wide batches split over threads (GIL-free
+    kernel; numba's ``parallel=True`` costs a thread start per call, and cannot be cached
+    around a call into another kernel)."""
+    from worminator.models.busbice import _thread_pool
+
+    n = v.shape[0]
+    k = min(n, nb.get_num_threads())
+    if k <= 1 or n * (args[12].shape[0] - 1) < 4096:  # args[12]: shared_ptr (T+1,)
+        _run_lif_range(0, n, v, *args)
+        return
+    pool = _thread_pool()
+    futures = [pool.submit(_run_lif_range, c * n // k, (c + 1) * n // k, v, *args) for c in range(k)]
+    for f in futures:
+        f.result()
 
 
 register_model(LIFModel())
