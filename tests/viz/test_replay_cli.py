@@ -122,7 +122,9 @@ def test_cli_serves_the_live_view(warm_kernels):
         with connect(url.replace("http://", "ws://") + "ws", open_timeout=10) as ws:
             hello = json.loads(ws.recv(10))
             assert hello["n_robots"] == 2 and hello["layout"] == "class" and hello["status"]["speed"] == 2.0
-            assert isinstance(ws.recv(10), bytes)
+            # status messages may interleave with the stream: the first frame still comes
+            messages = [ws.recv(10) for _ in range(5)]
+            assert any(isinstance(m, bytes) for m in messages)
     finally:
         proc.terminate()
         proc.wait(10)
