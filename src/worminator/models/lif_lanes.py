@@ -1,8 +1,8 @@
 """Lane-parallel kernel of the lif model for wide batches: SIMD across blocks of instances.
 
 The same tick as :func:`worminator.models.lif.run_lif`, operation for operation, so results
-are bit-identical: a block of LANE_BLOCK = 64 instances keeps each cell's v as one row of 64
-doubles (instances innermost) and which lanes fired as one 64-bit mask per cell.
+are bit-identical: a block of LIF_LANES = 64 instances keeps each cell's v as one row of 64
+doubles (instances innermost) and which lanes fired as a bit mask per cell.
 
 1. integrate every cell (held where refractory) and set its fired mask;
 2. each cell pulls its fired in-edges, pre cells ascending, one masked vector add per edge
@@ -24,17 +24,51 @@ from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
-from worminator.models.busbice import (
-    _I64,
-    LANE_BLOCK,
-    _bits,
-    _lanes,
-    _row_ptr,
-    _splat,
-    _thread_pool,
-    n_lane_blocks,
-)
+from worminator.models.busbice import _thread_pool
 from worminator.models.electrode_sets import electrode_set
+
+#: instances per block: one SIMD row of doubles per cell (8 zmm registers). 32 lanes would
+#: let a batch of 64 use two threads, but cost 1.7x more per instance-tick (per-edge work
+#: is amortised over half the lanes): measured 489 vs 282 ns on one thread
+LIF_LANES = 64
+
+_I32 = ir.IntType(32)
+_I64 = ir.IntType(64)
+_MASK = ir.VectorType(ir.IntType(1), LIF_LANES)
+
+
+@nb.njit(cache=True, inline="always")
+def n_lif_blocks(n_instances):
+    return (n_instances + LIF_LANES - 1) // LIF_LANES
+
+
+def _lanes(context, dtype):
+    return ir.VectorType(context.get_data_type(dtype), LIF_LANES)
+
+
+def _row_ptr(builder, ary, row, vty):
+    stride = cgutils.unpack_tuple(builder, ary.strides)[0]
+    base = builder.bitcast(ary.data, ir.IntType(8).as_pointer())
+    return builder.bitcast(builder.gep(base, [builder.mul(row, stride)]), vty.as_pointer())
+
+
+def _splat(builder, value, vty):
+    v = builder.insert_element(ir.Constant(vty, ir.Undefined), value, ir.Constant(_I32, 0))
+    return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined),
+                                  ir.Constant(ir.VectorType(_I32, LIF_LANES), [0] * LIF_LANES))
+
+
+def _bits(builder, mask):
+    """int64 lane bits (the low LIF_LANES) -> <LIF_LANES x i1>."""
+    if LIF_LANES < 64:
+        mask = builder.trunc(mask, ir.IntType(LIF_LANES))
+    return builder.bitcast(mask, _MASK)
+
+
+def _mask_bits(builder, mask):
+    """<LIF_LANES x i1> -> int64 lane bits."""
+    bits = builder.bitcast(mask, ir.IntType(LIF_LANES))
+    return builder.zext(bits, _I64) if LIF_LANES < 64 else bits
 
 
 def _align(vty):
@@ -67,15 +101,15 @@ def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, 
         rv = _lanes(context, sig.args[1].dtype)
         rp = _row_ptr(builder, r_a, i, rv)
         r = _vload(builder, rp)
-        busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * LANE_BLOCK))
-        _vstore(builder, builder.select(busy, builder.sub(r, ir.Constant(rv, [1] * LANE_BLOCK)), r), rp)
+        busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * LIF_LANES))
+        _vstore(builder, builder.select(busy, builder.sub(r, ir.Constant(rv, [1] * LIF_LANES)), r), rp)
         vp = _row_ptr(builder, v_a, i, fv)
         old = _vload(builder, vp)
         vinf = _vload(builder, _row_ptr(builder, vi_a, i, fv))
         x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), _splat(builder, args[5], fv)))
         _vstore(builder, builder.select(busy, old, x), vp)
         fire = builder.and_(builder.not_(busy), builder.fcmp_ordered(">", x, _splat(builder, args[6], fv)))
-        bits = builder.and_(builder.bitcast(fire, _I64), args[7])
+        bits = builder.and_(_mask_bits(builder, fire), args[7])
         builder.store(bits, builder.gep(f_a.data, [i]))
         return context.get_dummy_value()
 
@@ -157,7 +191,7 @@ def _lanes_count(typingctx, fired, rows, out):
         r_a = context.make_array(sig.args[1])(context, builder, args[1])
         o_a = context.make_array(sig.args[2])(context, builder, args[2])
         ov = _lanes(context, sig.args[2].dtype)
-        slot = cgutils.alloca_once_value(builder, ir.Constant(ov, [0] * LANE_BLOCK))
+        slot = cgutils.alloca_once_value(builder, ir.Constant(ov, [0] * LIF_LANES))
         with cgutils.for_range(builder, cgutils.unpack_tuple(builder, r_a.shape)[0]) as loop:
             m = _bits(builder, builder.load(builder.gep(f_a.data, [builder.load(builder.gep(r_a.data, [loop.index]))])))
             builder.store(builder.add(builder.load(slot), builder.zext(m, ov)), slot)
@@ -171,7 +205,7 @@ def _lanes_count(typingctx, fired, rows, out):
 def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
                          inst_cell, rec_cells, rec_v, rec_spikes, spike_count, left, right, motor):
-    """Blocks blk_lo..blk_hi-1 of LANE_BLOCK instances, all ticks; arguments as run_lif."""
+    """Blocks blk_lo..blk_hi-1 of LIF_LANES instances, all ticks; arguments as run_lif."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
     n_edges = post.shape[0]
@@ -196,13 +230,13 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
             in_w[q] = out_w[e]
             fill[post[e]] = q + 1
     for blk in range(blk_lo, blk_hi):
-        b0 = blk * LANE_BLOCK
-        n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
+        b0 = blk * LIF_LANES
+        n_lanes = min(n_inst, b0 + LIF_LANES) - b0
         lanes = np.int64(-1) if n_lanes == 64 else (np.int64(1) << n_lanes) - 1
-        vb = np.zeros((n_cells, LANE_BLOCK), dtype=np.float64)
-        refr = np.zeros((n_cells, LANE_BLOCK), dtype=np.int64)
-        v_inf = np.zeros((n_cells, LANE_BLOCK), dtype=np.float64)
-        count = np.zeros((n_cells, LANE_BLOCK), dtype=np.int64)
+        vb = np.zeros((n_cells, LIF_LANES), dtype=np.float64)
+        refr = np.zeros((n_cells, LIF_LANES), dtype=np.int64)
+        v_inf = np.zeros((n_cells, LIF_LANES), dtype=np.float64)
+        count = np.zeros((n_cells, LIF_LANES), dtype=np.int64)
         for i in range(n_cells):
             for l in range(n_lanes):
                 vb[i, l] = v[b0 + l, i]
@@ -213,8 +247,8 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
         weights = np.empty(max_in, dtype=np.float64)
         mark = np.zeros(n_cells, dtype=np.bool_)
         stim_list = np.empty(n_cells, dtype=np.int64)
-        total_l = np.zeros(LANE_BLOCK, dtype=np.int64)
-        total_r = np.zeros(LANE_BLOCK, dtype=np.int64)
+        total_l = np.zeros(LIF_LANES, dtype=np.int64)
+        total_r = np.zeros(LIF_LANES, dtype=np.int64)
         for t in range(n_ticks):
             for i in range(n_cells):
                 _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], lanes)
@@ -255,8 +289,8 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
 
 def run_lif_lanes(v, *args):
     """:func:`worminator.models.lif.run_lif` (same arguments and results) for wide batches:
-    blocks of LANE_BLOCK instances, split over threads (GIL-free kernels)."""
-    n = int(n_lane_blocks(v.shape[0]))
+    blocks of LIF_LANES instances, split over threads (GIL-free kernels)."""
+    n = int(n_lif_blocks(v.shape[0]))
     k = min(n, nb.get_num_threads())
     if k <= 1:
         _run_lif_lanes_range(0, n, v, *args)
