@@ -220,16 +220,19 @@ class Simulation:
         if choice.shape != (B,) or (choice.size and choice.max() >= ptr.size - 1):
             return self.step(None, active, fire_sets=fire_sets, fire_choice=fire_choice, want_fired=True)
         acc = self._state[0]["acc"]
-        if active is not None and B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel:
+        if active is not None and np.all(active):
+            active = None
+        if active is not None and B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel and np.count_nonzero(active) * 2 < B:
             # Busy robots' brains do not tick: run the lane kernel on the active instances
-            # only (gathered into contiguous lanes), so the cost follows the active count.
+            # only (gathered into contiguous lanes), so the cost follows the active count
+            # (when fewer than half tick; otherwise masked lanes are cheaper than the gather).
             idx = np.flatnonzero(active)
             left = np.zeros(B, np.int64)
             right = np.zeros(B, np.int64)
             if idx.size:
-                sub = np.asfortranarray(acc[idx])
+                sub = np.take(acc.T, idx, axis=1).T  # (k, N) Fortran order: lanes contiguous
                 ml, mr = self._tick_busbice_sets(sub, ptr, cells, choice[idx], None)
-                acc[idx] = sub
+                acc.T[:, idx] = sub.T
                 left[idx], right[idx] = ml, mr
             self.tick += 1
             return TickResult(None, left, right)
