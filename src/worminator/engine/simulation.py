@@ -15,7 +15,14 @@ import numpy as np
 
 from worminator.engine.electrodes import Record, Schedule, Stimulus, fire_csr
 from worminator.engine.fire_pack import pack_fire_events
-from worminator.engine.kernels import chosen_sets_csr, deliver, deliver_serial, empty3
+from worminator.engine.kernels import (
+    chosen_sets_csr,
+    deliver,
+    deliver_serial,
+    empty3,
+    gather_lanes,
+    scatter_lanes,
+)
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
@@ -230,9 +237,10 @@ class Simulation:
             left = np.zeros(B, np.int64)
             right = np.zeros(B, np.int64)
             if idx.size:
-                sub = np.take(acc.T, idx, axis=1).T  # (k, N) Fortran order: lanes contiguous
-                ml, mr = self._tick_busbice_sets(sub, ptr, cells, choice[idx], None)
-                acc.T[:, idx] = sub.T
+                subT = np.empty((acc.shape[1], idx.size), acc.dtype)
+                gather_lanes(acc.T, idx, subT)
+                ml, mr = self._tick_busbice_sets(subT.T, ptr, cells, choice[idx], None)
+                scatter_lanes(acc.T, idx, subT)
                 left[idx], right[idx] = ml, mr
             self.tick += 1
             return TickResult(None, left, right)
