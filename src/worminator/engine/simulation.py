@@ -364,7 +364,7 @@ class Simulation:
             return self._advance_fused_lif(n_ticks, fire_events, record_cells, want_fired)
         return self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
 
-    def _advance_fused_lif(self, n_ticks, fire_events, record_cells, want_fired):
+    def _advance_fused_lif(self, n_ticks, fire_events, record_cells, want_fired, active=None):
         B, N = self.n_instances, self.network.n_cells
         p, st = self.network.populations[0].params, self._state[0]
         shared_ptr, shared_cell, inst_ptr, inst_cell = pack_fire_events(n_ticks, B, fire_events)
@@ -379,7 +379,8 @@ class Simulation:
                p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
                self.network.indptr, self.network.post, self.network.weight,
                shared_ptr, shared_cell, inst_ptr, inst_cell, rec, rec_v, rec_spikes, counts,
-               self._left, self._right, motor if self.network.readout is not None else empty3(np.float64))
+               self._left, self._right, motor if self.network.readout is not None else empty3(np.float64),
+               np.zeros((0, 0), bool) if active is None else np.broadcast_to(active, (n_ticks, B)).astype(bool))
         self.spike_count = counts
         self.tick += n_ticks
         return {"state": rec_v if record_cells is not None else None,

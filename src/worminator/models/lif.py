@@ -143,6 +143,7 @@ def _run_lif_range(
     left,  # (nl,) int64 motor readout cells
     right,  # (nr,) int64
     motor,  # (T, B, 2) float64 out or (0, 0, 0): fired cells of left / right per tick
+    active,  # (T, B) bool: instances that tick (the others keep their state), or (0, 0): all
 ):
     """Fused multi-tick LIF for networks that are entirely lif (see module docstring), one
     instance at a time, event-driven delivery."""
@@ -168,6 +169,14 @@ def _run_lif_range(
         for i in range(n_cells):  # i_ext is constant during a fused run
             v_inf[i] = v_rest[i] + r_m[i] * i_ext[b, i]
         for t in range(n_ticks):
+            if active.shape[0] > 0 and not active[t, b]:
+                if motor.shape[0] > 0:
+                    motor[t, b, 0] = 0
+                    motor[t, b, 1] = 0
+                if rec_v.shape[0] > 0:
+                    for r in range(rec_cells.shape[0]):
+                        rec_v[t, b, r] = vb[rec_cells[r]]
+                continue
             # 1-2. integrate (held while refractory), threshold: branch-free, vectorised
             for i in range(n_cells):
                 r = rb[i]

@@ -86,9 +86,9 @@ def _vstore(builder, value, ptr):
 
 @intrinsic
 def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes):
-    """Row i: refractory lanes count down and hold v; the others integrate exactly,
-    v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits,
-    within ``lanes``)."""
+    """Row i in the lanes of ``lanes`` (the others hold v and refractory, and do not fire):
+    refractory lanes count down and hold v; the others integrate exactly,
+    v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits)."""
     sig = types.void(v, refractory, fired, v_inf, i, decay, threshold, lanes)
 
     def codegen(context, builder, sig, args):
@@ -99,18 +99,20 @@ def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, 
         i = args[4]
         fv = _lanes(context, sig.args[0].dtype)
         rv = _lanes(context, sig.args[1].dtype)
+        on = _bits(builder, args[7])
         rp = _row_ptr(builder, r_a, i, rv)
         r = _vload(builder, rp)
         busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * LIF_LANES))
-        _vstore(builder, builder.select(busy, builder.sub(r, ir.Constant(rv, [1] * LIF_LANES)), r), rp)
+        count_down = builder.and_(busy, on)
+        _vstore(builder, builder.select(count_down, builder.sub(r, ir.Constant(rv, [1] * LIF_LANES)), r), rp)
+        hold = builder.or_(busy, builder.not_(on))
         vp = _row_ptr(builder, v_a, i, fv)
         old = _vload(builder, vp)
         vinf = _vload(builder, _row_ptr(builder, vi_a, i, fv))
         x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), _splat(builder, args[5], fv)))
-        _vstore(builder, builder.select(busy, old, x), vp)
-        fire = builder.and_(builder.not_(busy), builder.fcmp_ordered(">", x, _splat(builder, args[6], fv)))
-        bits = builder.and_(_mask_bits(builder, fire), args[7])
-        builder.store(bits, builder.gep(f_a.data, [i]))
+        _vstore(builder, builder.select(hold, old, x), vp)
+        fire = builder.and_(builder.not_(hold), builder.fcmp_ordered(">", x, _splat(builder, args[6], fv)))
+        builder.store(_mask_bits(builder, fire), builder.gep(f_a.data, [i]))
         return context.get_dummy_value()
 
     return sig, codegen
@@ -204,7 +206,7 @@ def _lanes_count(typingctx, fired, rows, out):
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
-                         inst_cell, rec_cells, rec_v, rec_spikes, spike_count, left, right, motor):
+                         inst_cell, rec_cells, rec_v, rec_spikes, spike_count, left, right, motor, active):
     """Blocks blk_lo..blk_hi-1 of LIF_LANES instances, all ticks; arguments as run_lif."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
@@ -250,12 +252,20 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
         total_l = np.zeros(LIF_LANES, dtype=np.int64)
         total_r = np.zeros(LIF_LANES, dtype=np.int64)
         for t in range(n_ticks):
+            on = lanes
+            if active.shape[0] > 0:
+                on = np.int64(0)
+                for l in range(n_lanes):
+                    if active[t, b0 + l]:
+                        on |= np.int64(1) << l
             for i in range(n_cells):
-                _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], lanes)
+                _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], on)
             for i in range(n_cells):
                 _lif_pull(vb, fired, in_pre, in_w, in_ptr[i], in_ptr[i + 1], i, masks, weights)
             # electrode-fired cells deliver, per instance, in the order of its set
             for l in range(n_lanes):
+                if (on >> l) & 1 == 0:
+                    continue
                 n_stim = electrode_set(t, b0 + l, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, mark,
                                        stim_list)
                 for k in range(n_stim):
