@@ -231,26 +231,39 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
             in_pre[q] = j
             in_w[q] = out_w[e]
             fill[post[e]] = q + 1
+    # block buffers, allocated once per call (a closed loop calls with one tick)
+    vb = np.empty((n_cells, LIF_LANES), dtype=np.float64)
+    refr = np.empty((n_cells, LIF_LANES), dtype=np.int64)
+    v_inf = np.empty((n_cells, LIF_LANES), dtype=np.float64)
+    count = np.empty((n_cells, LIF_LANES), dtype=np.int64)
+    fired = np.zeros(n_cells, dtype=np.int64)
+    masks = np.empty(max_in, dtype=np.int64)
+    weights = np.empty(max_in, dtype=np.float64)
+    mark = np.zeros(n_cells, dtype=np.bool_)
+    stim_list = np.empty(n_cells, dtype=np.int64)
+    total_l = np.zeros(LIF_LANES, dtype=np.int64)
+    total_r = np.zeros(LIF_LANES, dtype=np.int64)
     for blk in range(blk_lo, blk_hi):
         b0 = blk * LIF_LANES
         n_lanes = min(n_inst, b0 + LIF_LANES) - b0
         lanes = np.int64(-1) if n_lanes == 64 else (np.int64(1) << n_lanes) - 1
-        vb = np.zeros((n_cells, LIF_LANES), dtype=np.float64)
-        refr = np.zeros((n_cells, LIF_LANES), dtype=np.int64)
-        v_inf = np.zeros((n_cells, LIF_LANES), dtype=np.float64)
-        count = np.zeros((n_cells, LIF_LANES), dtype=np.int64)
-        for i in range(n_cells):
-            for l in range(n_lanes):
-                vb[i, l] = v[b0 + l, i]
-                refr[i, l] = refractory_left[b0 + l, i]
-                v_inf[i, l] = v_rest[i] + r_m[i] * i_ext[b0 + l, i]
-        fired = np.zeros(n_cells, dtype=np.int64)
-        masks = np.empty(max_in, dtype=np.int64)
-        weights = np.empty(max_in, dtype=np.float64)
-        mark = np.zeros(n_cells, dtype=np.bool_)
-        stim_list = np.empty(n_cells, dtype=np.int64)
-        total_l = np.zeros(LIF_LANES, dtype=np.int64)
-        total_r = np.zeros(LIF_LANES, dtype=np.int64)
+        # the block's state, transposed to cells x lanes (read along the (B, N) rows);
+        # padding lanes: zeros, never active. For one-tick calls (a closed loop) this copy
+        # in and out costs more than the tick itself (~2 cycles per value, strided writes).
+        for l in range(LIF_LANES):
+            if l < n_lanes:
+                b = b0 + l
+                for i in range(n_cells):
+                    vb[i, l] = v[b, i]
+                    refr[i, l] = refractory_left[b, i]
+                    v_inf[i, l] = v_rest[i] + r_m[i] * i_ext[b, i]
+                    count[i, l] = 0
+            else:
+                for i in range(n_cells):
+                    vb[i, l] = 0.0
+                    refr[i, l] = 0
+                    v_inf[i, l] = 0.0
+                    count[i, l] = 0
         for t in range(n_ticks):
             on = lanes
             if active.shape[0] > 0:
@@ -290,8 +303,8 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
                 for l in range(n_lanes):
                     for r in range(rec_cells.shape[0]):
                         rec_v[t, b0 + l, r] = vb[rec_cells[r], l]
-        for i in range(n_cells):
-            for l in range(n_lanes):
+        for l in range(n_lanes):
+            for i in range(n_cells):
                 v[b0 + l, i] = vb[i, l]
                 refractory_left[b0 + l, i] = refr[i, l]
                 spike_count[b0 + l, i] += count[i, l]
