@@ -14,7 +14,7 @@ import numpy as np
 TOUCH = ("FLPR", "FLPL", "ASHL", "ASHR", "IL1VL", "IL1VR", "OLQDL", "OLQDR", "OLQVR", "OLQVL")
 FOOD = ("ADFL", "ADFR", "ASGR", "ASGL", "ASIL", "ASIR", "ASJR", "ASJL")
 
-REFERENCE_GRAPH = Path(__file__).resolve().parents[1] / ".." / "shared" / "reference" / "busbice2014" / "busbice2014.graphml"
+REFERENCE_GRAPH = Path(__file__).resolve().parents[2] / "shared" / "reference" / "busbice2014" / "busbice2014.graphml"
 
 
 def load_connectome(source: str = "celegans"):
@@ -24,10 +24,9 @@ def load_connectome(source: str = "celegans"):
     try:
         return load(source), source
     except Exception as exc:  # noqa: BLE001 - any failure: fall back, and say so
-        for path in (REFERENCE_GRAPH, Path("/work/shared/reference/busbice2014/busbice2014.graphml")):
-            if path.exists():
-                print(f"# loading {source!r} failed ({exc}); using {path}")
-                return load(path), str(path)
+        if REFERENCE_GRAPH.exists():
+            print(f"# loading {source!r} failed ({exc}); using {REFERENCE_GRAPH}")
+            return load(REFERENCE_GRAPH), str(REFERENCE_GRAPH)
         raise
 
 
@@ -51,9 +50,9 @@ def cpu_model() -> str:
 def machine_line() -> str:
     import numba
 
-    return (f"machine: {cpu_model()}, {os.cpu_count()} cores; numba {numba.__version__} with "
-            f"{numba.get_num_threads()} threads ({numba.config.THREADING_LAYER} layer); numpy {np.__version__}; "
-            f"python {platform.python_version()}; load average {load_average()}")
+    return (f"machine: {cpu_model()}, {os.cpu_count()} cores; numba {numba.__version__} "
+            f"({numba.get_num_threads()} threads); numpy {np.__version__}; python {platform.python_version()}; "
+            f"load average {load_average()}")
 
 
 class Timer:

@@ -71,6 +71,32 @@ def check_against_reference(connectome, n_instances=4, n_ticks=60, seed=7):
     return ok
 
 
+def check_fire_packing(trials=200, seed=3):
+    """The engine's compiled event packing vs electrodes.fire_csr on random event lists
+    (unordered, several arrays, shared and per-instance, out-of-range ticks)."""
+    from worminator.engine.electrodes import fire_csr
+    from worminator.engine.fire_pack import pack_fire_events
+
+    rng = np.random.default_rng(seed)
+    for _ in range(trials):
+        n_ticks, n_inst, n = int(rng.integers(1, 20)), int(rng.integers(1, 10)), int(rng.integers(0, 60))
+        events = []
+        for _ in range(int(rng.integers(0, 3))):
+            t, c, b = rng.integers(-2, n_ticks + 2, n), rng.integers(0, 30, n), rng.integers(-1, n_inst, n)
+            if rng.random() < 0.4:
+                order = np.lexsort((b, t))
+                t, c, b = t[order], c[order], b[order]
+            events.append((t, c, b))
+        a, p = fire_csr(n_ticks, n_inst, events), pack_fire_events(n_ticks, n_inst, events)
+        for ptr_a, cell_a, ptr_p, cell_p in ((a[0], a[1], p[0], p[1]), (a[2], a[3], p[2], p[3])):
+            if not np.array_equal(ptr_a, ptr_p):
+                return False
+            key = np.repeat(np.arange(ptr_a.size - 1), np.diff(ptr_a))
+            if not np.array_equal(cell_a[np.lexsort((cell_a, key))], cell_p[np.lexsort((cell_p, key))]):
+                return False
+    return True
+
+
 def bench_engine(connectome, dtype, n_instances, n_ticks, repeats, p_touch, seed):
     from worminator.engine import Simulation, compile_network
     from worminator.models.busbice import BusbiceModel
@@ -139,8 +165,10 @@ def main(argv=None) -> int:
         ok = check_against_reference(connectome)
         print(f"exactness vs BusbiceReference (motor L/R every tick, final accumulators; int32 and int64, "
               f"row and lane kernels): {'agree' if ok else 'DISAGREE'}")
-        result["agree"] = ok
-        if not ok:
+        packed = check_fire_packing()
+        print(f"event packing (compiled) vs electrodes.fire_csr on random event lists: {'agree' if packed else 'DISAGREE'}")
+        result["agree"] = ok and packed
+        if not result["agree"]:
             return 1
     for dtype in (np.int32, np.int64):
         r = bench_engine(connectome, dtype, args.instances, args.ticks, args.repeats, args.p_touch, args.seed)
