@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from worminator.errors import ConfigError
+from worminator.tomlio import dumps
 
 _MISSING = object()
 
@@ -178,80 +179,9 @@ def dumps_toml(data: Mapping[str, Any]) -> str:
     """Serialise nested dicts of str/int/float/bool/lists into TOML that ``tomllib`` reads back
     to an equal dict (floats via ``repr``, so every float round-trips exactly; +-inf as
     ``inf``/``-inf``). Lists of dicts become arrays of tables."""
-    lines: list[str] = []
-    _dump_table(data, [], lines)
-    return "\n".join(lines).strip() + "\n"
+    return dumps(data)
 
 
-def _dump_table(data: Mapping[str, Any], path: list[str], lines: list[str]) -> None:
-    subtables = []
-    for k, v in data.items():
-        if isinstance(v, Mapping):
-            subtables.append((k, v))
-        elif isinstance(v, list) and v and all(isinstance(x, Mapping) for x in v):
-            subtables.append((k, v))
-        else:
-            lines.append(f"{_key(k)} = {_value(v)}")
-    for k, v in subtables:
-        sub = [*path, k]
-        name = ".".join(_key(p) for p in sub)
-        if isinstance(v, Mapping):
-            lines.extend(["", f"[{name}]"])
-            _dump_table(v, sub, lines)
-        else:
-            for item in v:
-                lines.extend(["", f"[[{name}]]"])
-                _dump_table(item, sub, lines)
-
-
-_BARE_KEY = frozenset("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789_-")
-
-
-def _key(k: str) -> str:
-    if k and all(c in _BARE_KEY for c in k):
-        return k
-    return _string(k)
-
-
-def _string(s: str) -> str:
-    out = []
-    for c in s:
-        if c == "\\":
-            out.append("\\\\")
-        elif c == '"':
-            out.append('\\"')
-        elif c == "\n":
-            out.append("\\n")
-        elif c == "\t":
-            out.append("\\t")
-        elif ord(c) < 0x20 or ord(c) == 0x7F:  # TOML forbids raw control characters
-            out.append(f"\\u{ord(c):04x}")
-        else:
-            out.append(c)
-    return '"' + "".join(out) + '"'
-
-
-def _value(v: Any) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return _string(v)
-    if isinstance(v, list | tuple):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if hasattr(v, "item"):  # numpy scalar
-        return _value(v.item())
-    raise TypeError(f"cannot write {type(v).__name__} to TOML")
-
-
-# -- bundled data -------------------------------------------------------------------------
 def _data_dir():
     return resources.files("worminator.body") / "data"
 

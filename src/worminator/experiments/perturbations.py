@@ -479,7 +479,7 @@ def parse_list(items: Sequence[Mapping[str, Any]] | Mapping[str, Any] | None, wh
 
 def to_toml(p: Perturbation) -> str:
     """``perturbations = [ {...}, ... ]`` (the form an experiment spec's condition holds)."""
-    from worminator.experiments.tomlio import dumps
+    from worminator.tomlio import dumps
 
     steps = p.steps
     return dumps({"perturbations": [s.to_dict() for s in steps]}, inline_arrays=True)

@@ -270,7 +270,7 @@ class ExperimentSpec:
         return d
 
     def to_toml(self) -> str:
-        from worminator.experiments.tomlio import dumps
+        from worminator.tomlio import dumps
 
         return dumps(self.to_dict())
 
