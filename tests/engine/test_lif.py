@@ -73,3 +73,27 @@ def test_bad_parameters_are_reported():
         compile_network(_two_cells(), "lif", params={"lif": {"tau_m_s": -1}})
     with pytest.raises(ConfigError, match="unknown lif parameter"):
         compile_network(_two_cells(), "lif", params={"lif": {"tau": 1}})
+
+
+@pytest.mark.parametrize("batch", [3, 20, 70])
+def test_fused_kernels_with_active_masks_equal_the_general_path(batch):
+    """Closed-loop stepping: per-instance electrodes and idle instances, rows and lane kernels."""
+    rng = np.random.default_rng(batch)
+    n = 50
+    pre, post = rng.integers(0, n, 400), rng.integers(0, n, 400)
+    c = Connectome([f"c{i}" for i in range(n)], pre, post, rng.normal(3.0, 4.0, 400))
+    net = compile_network(c, "lif", params={"lif": {**PARAMS, "weight_scale_mv": 2.0}},
+                          readout=(["c0", "c1", "c2"], ["c3", "c4"]))
+    fused, general = Simulation(net, batch), Simulation(net, batch, fused=False)
+    spikes = 0
+    for _ in range(120):
+        fire = rng.random((batch, n)) < 0.08
+        active = rng.random(batch) < 0.6
+        a = fused.step(fire, active=active)
+        b = general.step(fire, active=active)
+        np.testing.assert_array_equal(a.fired, b.fired)
+        spikes += int(a.fired.sum())
+        np.testing.assert_array_equal(a.motor_left, b.motor_left)
+        np.testing.assert_array_equal(a.motor_right, b.motor_right)
+    np.testing.assert_allclose(fused.state, general.state, atol=1e-9)
+    assert spikes > 100

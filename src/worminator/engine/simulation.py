@@ -359,9 +359,8 @@ class Simulation:
         if self._fused_busbice and not any(s.instances is not None for _, s in inject + clamps):
             if not clamps or all(on.size == n_ticks for on, _ in clamps):
                 return self._advance_fused_busbice(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
-        if (self._allow_fused and isinstance(self.network.single_model, LIFModel) and not inject and not clamps
-                and active is None):
-            return self._advance_fused_lif(n_ticks, fire_events, record_cells, want_fired)
+        if self._allow_fused and isinstance(self.network.single_model, LIFModel) and not inject and not clamps:
+            return self._advance_fused_lif(n_ticks, fire_events, record_cells, want_fired, active)
         return self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
 
     def _advance_fused_lif(self, n_ticks, fire_events, record_cells, want_fired, active=None):
