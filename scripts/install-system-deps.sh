@@ -6,7 +6,7 @@
 #
 # What and why:
 #   chromium                        browser tests (Playwright drives /usr/bin/chromium;
-#                                   never `playwright install`)
+#                                   never Playwright's own browser download)
 #   python3-rospy python3-rosmaster ROS 1 (Noetic-era, as Debian ships it): the client
 #   python3-rostopic                library, `rosmaster` and the `rostopic` CLI
 #   python3-{std,sensor,geometry,nav,tf2}-msgs   the ROS 1 message packages the nodes use
