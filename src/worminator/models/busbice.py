@@ -28,6 +28,11 @@ from numba.extending import intrinsic
 from worminator.errors import ConfigError, SimulationError
 from worminator.models.base import NeuronModel, per_cell, register_model
 from worminator.models.electrode_sets import electrode_set
+from worminator.models.simd import row_ptr as _row_ptr
+from worminator.models.simd import splat as _splat
+from worminator.models.simd import thread_pool as _thread_pool
+from worminator.models.simd import vload as _vload
+from worminator.models.simd import vstore as _vstore
 
 #: Name prefixes of the cells the original program never lets fire.
 MUSCLE_PREFIXES = ("MVU", "MVL", "MDL", "MVR", "MDR")
@@ -296,25 +301,12 @@ def _lanes(context, dtype):
     return ir.VectorType(context.get_data_type(dtype), LANE_BLOCK)
 
 
-def _row_ptr(builder, ary, row, vty):
-    """Pointer to row ``row`` of the 2D array ``ary`` as a ``vty`` vector."""
-    stride = cgutils.unpack_tuple(builder, ary.strides)[0]
-    base = builder.bitcast(ary.data, ir.IntType(8).as_pointer())
-    return builder.bitcast(builder.gep(base, [builder.mul(row, stride)]), vty.as_pointer())
 
 
-def _vload(builder, ptr):
-    return builder.load(ptr, align=ptr.type.pointee.element.width // 8)
 
 
-def _vstore(builder, value, ptr):
-    builder.store(value, ptr, align=value.type.element.width // 8)
 
 
-def _splat(builder, value, vty):
-    v = builder.insert_element(ir.Constant(vty, ir.Undefined), value, ir.Constant(_I32, 0))
-    return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined),
-                                  ir.Constant(ir.VectorType(_I32, LANE_BLOCK), [0] * LANE_BLOCK))
 
 
 def _zeros(vty):
@@ -689,16 +681,6 @@ def run_busbice_lanes(accT, *args):
         f.result()
 
 
-_POOL = None
-
-
-def _thread_pool():
-    global _POOL
-    if _POOL is None:
-        from concurrent.futures import ThreadPoolExecutor
-
-        _POOL = ThreadPoolExecutor(max_workers=max(1, nb.get_num_threads()), thread_name_prefix="busbice")
-    return _POOL
 
 
 @nb.njit(cache=True)

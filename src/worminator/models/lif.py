@@ -223,7 +223,7 @@ def run_lif(v, *args):
     """:func:`_run_lif_range` over all instances; wide batches split over threads (GIL-free
     kernel; numba's ``parallel=True`` costs a thread start per call, and cannot be cached
     around a call into another kernel)."""
-    from worminator.models.busbice import _thread_pool
+    from worminator.models.simd import thread_pool as _thread_pool
 
     n = v.shape[0]
     k = min(n, nb.get_num_threads())

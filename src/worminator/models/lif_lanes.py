@@ -24,8 +24,12 @@ from llvmlite import ir
 from numba.core import cgutils, types
 from numba.extending import intrinsic
 
-from worminator.models.busbice import _thread_pool
 from worminator.models.electrode_sets import electrode_set
+from worminator.models.simd import row_ptr as _row_ptr
+from worminator.models.simd import splat as _splat
+from worminator.models.simd import thread_pool as _thread_pool
+from worminator.models.simd import vload as _vload
+from worminator.models.simd import vstore as _vstore
 
 #: instances per block: one SIMD row of doubles per cell (8 zmm registers). 32 lanes would
 #: let a batch of 64 use two threads, but cost 1.7x more per instance-tick (per-edge work
@@ -46,16 +50,8 @@ def _lanes(context, dtype):
     return ir.VectorType(context.get_data_type(dtype), LIF_LANES)
 
 
-def _row_ptr(builder, ary, row, vty):
-    stride = cgutils.unpack_tuple(builder, ary.strides)[0]
-    base = builder.bitcast(ary.data, ir.IntType(8).as_pointer())
-    return builder.bitcast(builder.gep(base, [builder.mul(row, stride)]), vty.as_pointer())
 
 
-def _splat(builder, value, vty):
-    v = builder.insert_element(ir.Constant(vty, ir.Undefined), value, ir.Constant(_I32, 0))
-    return builder.shuffle_vector(v, ir.Constant(vty, ir.Undefined),
-                                  ir.Constant(ir.VectorType(_I32, LIF_LANES), [0] * LIF_LANES))
 
 
 def _bits(builder, mask):
@@ -71,17 +67,10 @@ def _mask_bits(builder, mask):
     return builder.zext(bits, _I64) if LIF_LANES < 64 else bits
 
 
-def _align(vty):
-    el = vty.element
-    return 8 if isinstance(el, ir.DoubleType) else el.width // 8
 
 
-def _vload(builder, ptr):
-    return builder.load(ptr, align=_align(ptr.type.pointee))
 
 
-def _vstore(builder, value, ptr):
-    builder.store(value, ptr, align=_align(value.type))
 
 
 @intrinsic
