@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from worminator.body.config import Table, check_float, dumps_toml, load_config, parse_toml
+from worminator.body.config import Table, TomlData, check_float, load_config, parse_toml
 from worminator.errors import ConfigError
 
 
@@ -133,7 +133,7 @@ def _point(p, what: str) -> tuple[float, float]:
 
 # -- arena --------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class Arena:
+class Arena(TomlData):
     """Walls and obstacles, plus the start pose robots are placed at by default.
 
     Attributes:
@@ -307,11 +307,7 @@ class Arena:
             d["shape"] = [s.to_dict() for s in self.shapes]
         return d
 
-    def to_toml(self) -> str:
-        return dumps_toml(self.to_dict())
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "arena") -> Arena:

@@ -182,6 +182,16 @@ def dumps_toml(data: Mapping[str, Any]) -> str:
     return dumps(data)
 
 
+class TomlData:
+    """Mixin for the body's data classes: ``to_toml`` and ``save`` from their ``to_dict``."""
+
+    def to_toml(self) -> str:
+        return dumps_toml(self.to_dict())
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_toml(), encoding="utf-8")
+
+
 def _data_dir():
     return resources.files("worminator.body") / "data"
 

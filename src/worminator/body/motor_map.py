@@ -46,7 +46,13 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from worminator.body.config import Table, bundled_names, dumps_toml, load_config, parse_toml
+from worminator.body.config import (
+    Table,
+    TomlData,
+    bundled_names,
+    load_config,
+    parse_toml,
+)
 from worminator.body.robots import RobotProfile
 from worminator.errors import ConfigError
 
@@ -63,7 +69,7 @@ KIND_DIFFERENTIAL = 1
 
 
 @dataclass(frozen=True)
-class BusbiceMotorMap:
+class BusbiceMotorMap(TomlData):
     """Busbice's timed motor programs (module docstring). Speeds in GoPiGo units."""
 
     name: str = "busbice"
@@ -135,12 +141,10 @@ class BusbiceMotorMap:
             "pause_s": self.pause_s, "pause_after": self.pause_after, "motors_latch": self.motors_latch,
         }
 
-    def to_toml(self) -> str:
-        return dumps_toml(self.to_dict())
 
 
 @dataclass(frozen=True)
-class DifferentialMotorMap:
+class DifferentialMotorMap(TomlData):
     """Continuous wheel-speed map (module docstring); never busy."""
 
     name: str = "differential"
@@ -182,8 +186,6 @@ class DifferentialMotorMap:
         return {"kind": "differential", "name": self.name, "description": self.description,
                 "full_scale_units": self.full_scale_units, "wiring": self.wiring}
 
-    def to_toml(self) -> str:
-        return dumps_toml(self.to_dict())
 
 
 MotorMap = BusbiceMotorMap | DifferentialMotorMap

@@ -14,9 +14,9 @@ from pathlib import Path
 
 from worminator.body.config import (
     Table,
+    TomlData,
     bundled_names,
     check_float,
-    dumps_toml,
     load_config,
     parse_toml,
 )
@@ -33,7 +33,7 @@ ROBOT_ALIASES = {
 
 
 @dataclass(frozen=True)
-class RobotProfile:
+class RobotProfile(TomlData):
     """A differential-drive robot.
 
     Attributes:
@@ -115,11 +115,7 @@ class RobotProfile:
             },
         }
 
-    def to_toml(self) -> str:
-        return dumps_toml(self.to_dict())
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "robot") -> RobotProfile:

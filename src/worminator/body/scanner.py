@@ -24,12 +24,18 @@ import numpy as np
 from numba import njit
 
 from worminator.body.arena import Arena, ray_distance
-from worminator.body.config import Table, bundled_names, dumps_toml, load_config, parse_toml
+from worminator.body.config import (
+    Table,
+    TomlData,
+    bundled_names,
+    load_config,
+    parse_toml,
+)
 from worminator.errors import ConfigError
 
 
 @dataclass(frozen=True)
-class ScannerSpec:
+class ScannerSpec(TomlData):
     """A planar laser scanner. Angles in degrees here (what a user edits); ``*_rad``
     properties give radians."""
 
@@ -152,11 +158,7 @@ class ScannerSpec:
             "noise": {"stddev_m": self.noise_stddev_m, "stddev_fraction": self.noise_stddev_fraction},
         }
 
-    def to_toml(self) -> str:
-        return dumps_toml(self.to_dict())
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "scanner") -> ScannerSpec:

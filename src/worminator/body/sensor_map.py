@@ -26,7 +26,13 @@ from pathlib import Path
 
 import numpy as np
 
-from worminator.body.config import Table, bundled_names, dumps_toml, load_config, parse_toml
+from worminator.body.config import (
+    Table,
+    TomlData,
+    bundled_names,
+    load_config,
+    parse_toml,
+)
 from worminator.body.scanner import ScannerSpec
 from worminator.errors import ConfigError
 
@@ -111,7 +117,7 @@ class CompiledSensorMap:
 
 
 @dataclass(frozen=True)
-class SensorMap:
+class SensorMap(TomlData):
     """Ordered rules and a default outcome. Outcome ``k`` (an int) is ``rules[k]`` for
     ``k < n_rules`` and the default for ``k == n_rules``."""
 
@@ -243,11 +249,7 @@ class SensorMap:
             d["rule"] = [r.to_dict() for r in self.rules]
         return d
 
-    def to_toml(self) -> str:
-        return dumps_toml(self.to_dict())
 
-    def save(self, path: str | Path) -> None:
-        Path(path).write_text(self.to_toml(), encoding="utf-8")
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "sensor map") -> SensorMap:
