@@ -163,3 +163,11 @@ class BrainDriver:
 
 
 __all__ = ["CONTROL_RATE_HZ", "WAIT_REPORT_S", "BrainDriver", "BrainIO"]
+
+
+def brain_banner(params: dict[str, Any], n_cells: int, robot_name: str, stamped: bool) -> str:
+    """The brain node's start-up line (the same on ROS 1 and ROS 2)."""
+    p = params
+    return (f"brain up: {p['connectome']} ({n_cells} cells, model {p['model']}), sensor map {p['sensor_map']}, "
+            f"motor map {p['motor_map']}, robot {robot_name}; {p['scan_topic']} -> {p['cmd_vel_topic']} "
+            f"({'TwistStamped' if stamped else 'Twist'})")

@@ -25,7 +25,7 @@ import numpy as np
 
 from worminator.errors import ConfigError
 from worminator.ros.common import MiddlewareUnreachable
-from worminator.ros.driver import WAIT_REPORT_S
+from worminator.ros.driver import WAIT_REPORT_S, brain_banner
 from worminator.ros.params import BRAIN_PARAMS, SIM_PARAMS, Param, resolve
 
 #: how often a missing master is reported, seconds.
@@ -136,10 +136,7 @@ class BrainNode:
             rospy.Subscriber(p["odom_topic"], Odometry, self.on_odom, queue_size=1, tcp_nodelay=True),
         ]
         self.timer = rospy.Timer(rospy.Duration(1.0 / CONTROL_RATE_HZ), self.on_control)
-        self.log("info",
-                 f"brain up: {p['connectome']} ({n} cells, model {p['model']}), sensor map {p['sensor_map']}, "
-                 f"motor map {p['motor_map']}, robot {core.robot.name}; {p['scan_topic']} -> {p['cmd_vel_topic']} "
-                 f"({'TwistStamped' if self.stamped else 'Twist'})")
+        self.log("info", brain_banner(p, n, core.robot.name, self.stamped))
 
     # -- BrainIO --------------------------------------------------------------------------
     def publish_cmd(self, v_mps: float, omega_radps: float) -> None:

@@ -30,7 +30,7 @@ import numpy as np
 
 from worminator.errors import ConfigError
 from worminator.ros.common import MiddlewareUnavailable, MiddlewareUnreachable
-from worminator.ros.driver import WAIT_REPORT_S
+from worminator.ros.driver import WAIT_REPORT_S, brain_banner
 from worminator.ros.params import BRAIN_PARAMS, SIM_PARAMS, Param, resolve
 
 
@@ -172,10 +172,7 @@ class BrainNode:
         self.node.create_subscription(LaserScan, p["scan_topic"], self.on_scan, qos_profile_sensor_data)
         self.node.create_subscription(Odometry, p["odom_topic"], self.on_odom, qos_profile_sensor_data)
         self.node.create_timer(1.0 / CONTROL_RATE_HZ, self.driver.on_control)
-        self.log("info",
-                 f"brain up: {p['connectome']} ({n} cells, model {p['model']}), sensor map {p['sensor_map']}, "
-                 f"motor map {p['motor_map']}, robot {core.robot.name}; {p['scan_topic']} -> {p['cmd_vel_topic']} "
-                 f"({'TwistStamped' if self.stamped else 'Twist'})")
+        self.log("info", brain_banner(p, n, core.robot.name, self.stamped))
 
     # -- BrainIO --------------------------------------------------------------------------
     def publish_cmd(self, v_mps: float, omega_radps: float) -> None:
