@@ -421,6 +421,17 @@ def differential_command(left, right, p):
 
 
 @njit(cache=True, inline="always")
+def put_segment(i, prog, n, kind, v, w, duration_s):
+    """Write segment slot ``n`` of robot i's program; returns n + 1."""
+    c = SEG0 + 4 * n
+    prog[i, c] = kind
+    prog[i, c + 1] = v
+    prog[i, c + 2] = w
+    prog[i, c + 3] = duration_s
+    return n + 1
+
+
+@njit(cache=True, inline="always")
 def write_program(i, prog, branch, ka, va, wa, da, kb, vb, wb, db, food, p):
     """Store robot i's program in ``prog``: the timed segments (a zero-length stop only
     sets the command), then the pause after a food tick. Motors latch (p[9] != 0): the
@@ -433,32 +444,17 @@ def write_program(i, prog, branch, ka, va, wa, da, kb, vb, wb, db, food, p):
         last_v = va
         last_w = wa
         if da > DONE_S:
-            c = SEG0 + 4 * n
-            prog[i, c] = ka
-            prog[i, c + 1] = va
-            prog[i, c + 2] = wa
-            prog[i, c + 3] = da
-            n += 1
+            n = put_segment(i, prog, n, ka, va, wa, da)
     if kb >= 0:
         last_v = vb
         last_w = wb
         if db > DONE_S:
-            c = SEG0 + 4 * n
-            prog[i, c] = kb
-            prog[i, c + 1] = vb
-            prog[i, c + 2] = wb
-            prog[i, c + 3] = db
-            n += 1
+            n = put_segment(i, prog, n, kb, vb, wb, db)
     if p[9] == 0.0:
         last_v = 0.0
         last_w = 0.0
     if food and p[8] > DONE_S:
-        c = SEG0 + 4 * n
-        prog[i, c] = PAUSE
-        prog[i, c + 1] = last_v
-        prog[i, c + 2] = last_w
-        prog[i, c + 3] = p[8]
-        n += 1
+        n = put_segment(i, prog, n, PAUSE, last_v, last_w, p[8])
     prog[i, P_NSEG] = n
     prog[i, P_IDX] = 0
     prog[i, P_IDLE_V] = last_v
