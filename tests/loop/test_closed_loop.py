@@ -124,3 +124,42 @@ def test_gymnasium_adapter():
     obs, _ = venv.reset(seed=1)
     obs, reward, term, trunc, _ = venv.step(venv.action_space.sample())
     assert reward.shape == (4,) and obs["pose"].shape == (4, 3)
+
+
+@pytest.mark.parametrize("case", [
+    dict(n_robots=3, duration_s=120.0),  # a few brains a period: the per-instance kernel
+    dict(n_robots=200, duration_s=60.0),  # lane blocks over the ticking brains, two threads
+    dict(n_robots=150, duration_s=20.0, motor_map="differential"),  # every brain, every period
+    dict(n_robots=130, duration_s=30.0, order="synchronous", random_initial_state=True, seed=7),
+    dict(n_robots=70, duration_s=30.0, physics_dt_s=0.05),  # physics sub-steps
+])
+def test_compiled_run_equals_stepping(case):
+    """run() executes chunks of periods in compiled code, the robots split over threads;
+    every robot's rollout, brain state, random stream and last outputs equal step()'s."""
+    fast = ClosedLoop(LoopConfig(**case))
+    slow = ClosedLoop(LoopConfig(**case))
+    slow.compiled_run = False
+    a, b = fast.run(), slow.run()
+    assert a.equals(b)
+    np.testing.assert_array_equal(fast.sim.state, slow.sim.state)
+    np.testing.assert_array_equal(fast.world.streams, slow.world.streams)
+    for name in ("touch", "ticked", "action", "motor_left", "motor_right"):
+        np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name))
+    assert (fast.t_s, fast.sim.tick, fast.world.time_s) == (slow.t_s, slow.sim.tick, slow.world.time_s)
+    # and it goes on identically in step() after a compiled run
+    fast.step()
+    slow.step()
+    np.testing.assert_array_equal(fast.pose, slow.pose)
+
+
+def test_compiled_run_on_a_perturbed_network_and_after_a_stimulation():
+    cfg = LoopConfig(n_robots=100, duration_s=40.0, seed=2)
+    runs = []
+    for compiled in (True, False):
+        loop = ClosedLoop(cfg)
+        loop.compiled_run = compiled
+        loop.set_ablation("table1-gaba", True)
+        loop.stimulate("AVAL", instances=[0, 5])  # delivered at the first tick, by step()
+        runs.append((loop.run(), loop.sim.state))
+    assert runs[0][0].equals(runs[1][0])
+    np.testing.assert_array_equal(runs[0][1], runs[1][1])

@@ -34,11 +34,15 @@ from worminator.body.sensor_map import SensorMap, SensorRule, load_sensor_map, s
 from worminator.body.streams import make_streams
 from worminator.body.world import World, act_kernel
 
+#: the body modules whose njit functions compile into one another.
+KERNEL_MODULES = ("arena", "kinematics", "motor_map", "scanner", "sensor_map", "streams", "world")
+
 
 def _refresh_kernel_cache() -> None:
-    from worminator.body import _cache
+    from worminator import kernel_cache
 
-    _cache.refresh([act_kernel])
+    here = kernel_cache.PACKAGE / "body"
+    kernel_cache.refresh([act_kernel], [here / f"{m}.py" for m in KERNEL_MODULES], KERNEL_MODULES, "body")
 
 
 _refresh_kernel_cache()

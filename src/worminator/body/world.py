@@ -153,6 +153,7 @@ class World:
         if seed is not None:
             self.seed = seed
         self.streams = make_streams(self.seed, n)
+        self._whole = None  # the kernels' argument tuples over all robots (streams was rebound)
         self.time_s = 0.0
 
     def set_pose(self, x_m, y_m, heading_rad, mask=None) -> None:
@@ -194,13 +195,9 @@ class World:
         order, then the default), -1 for robots not in ``mask``. Range noise comes from each
         robot's stream (none is drawn for robots beyond ``cull_m`` of every wall)."""
         m = self._all if mask is None else _mask(mask, self.n_robots)
-        c = self._compiled
-        sc = self.scanner
-        mx, my = self.robot.scanner_mount_m
-        sense_kernel(m, self.x_m, self.y_m, self._cos_h, self._sin_h, mx, my, c.cos_beam, c.sin_beam, c.mask,
-                     c.closer_than_m, c.min_beams, c.min_valid_m, c.cull_m, sc.range_min_m, sc.range_max_m,
-                     sc.noise_stddev_m, sc.noise_stddev_fraction, self.arena.circles, self.arena.segments,
-                     self.streams, self._beam_buf, self.outcome)
+        if self._whole is None:
+            self._whole = (self.sense_state(), self.act_state())
+        sense_kernel(m, self._beam_buf, *self._whole[0])
         return self.outcome
 
     def act(self, left=None, right=None, ticked=None, dt_s: float | None = None, pause=None) -> None:
@@ -231,13 +228,40 @@ class World:
         else:
             pz = _mask(pause, n)
             from_outcome = False
-        e = self.motor
-        act_kernel(e.kind, e.params, self.robot.linear_noise_fraction, self.robot.angular_noise_fraction,
-                   lf, rt, tk, pz, from_outcome, self.outcome, self.pause_outcome, dt, self._limits,
-                   self.ramp_tolerance_m, self.arena.circles, self.arena.segments, self.x_m, self.y_m, self.heading_rad, self._cos_h,
-                   self._sin_h, self._gap_lb, self.v_mps, self.omega_radps, self.contact, self.streams, e.prog,
-                   self._busy)
+        if self._whole is None:
+            self._whole = (self.sense_state(), self.act_state())
+        act_kernel(lf, rt, tk, pz, from_outcome, dt, *self._whole[1])
         self.time_s += dt
+
+    # -- the kernels' arguments, for callers that run them in compiled loops ----------------
+    def sense_state(self, lo: int = 0, hi: int | None = None) -> tuple:
+        """The arguments of :func:`sense_kernel` after ``(mask, beam_buffer)`` for robots
+        lo..hi-1: views of this world's arrays (the kernel updates ``outcome`` in them)."""
+        r = slice(lo, hi)
+        c = self._compiled
+        sc = self.scanner
+        mx, my = self.robot.scanner_mount_m
+        return (self.x_m[r], self.y_m[r], self._cos_h[r], self._sin_h[r], float(mx), float(my), c.cos_beam,
+                c.sin_beam, c.mask, c.closer_than_m, c.min_beams, float(c.min_valid_m), float(c.cull_m),
+                float(sc.range_min_m), float(sc.range_max_m), float(sc.noise_stddev_m),
+                float(sc.noise_stddev_fraction), self.arena.circles, self.arena.segments, self.streams[r],
+                self.outcome[r])
+
+    def act_state(self, lo: int = 0, hi: int | None = None) -> tuple:
+        """The arguments of :func:`act_kernel` after ``(left, right, ticked, pause,
+        pause_from_outcome, dt)`` for robots lo..hi-1: views of this world's arrays."""
+        r = slice(lo, hi)
+        e = self.motor
+        return (e.kind, e.params, float(self.robot.linear_noise_fraction), float(self.robot.angular_noise_fraction),
+                self.outcome[r], self.pause_outcome, self._limits, float(self.ramp_tolerance_m), self.arena.circles,
+                self.arena.segments, self.x_m[r], self.y_m[r], self.heading_rad[r], self._cos_h[r], self._sin_h[r],
+                self._gap_lb[r], self.v_mps[r], self.omega_radps[r], self.contact[r], self.streams[r], e.prog[r],
+                self._busy[r])
+
+    @property
+    def beam_buffer_size(self) -> int:
+        """Length of the scratch buffer :func:`sense_kernel` needs (one per thread)."""
+        return int(self._beam_buf.shape[0])
 
     def scan(self, rng: np.random.Generator | None = None, beams=None) -> np.ndarray:
         """Full (or ``beams``-subset) scans (n_robots, k) of the current poses, e.g. for a
@@ -288,10 +312,10 @@ def _mask(a, n: int) -> np.ndarray:
 
 
 # -- fused kernels ------------------------------------------------------------------------
-@njit(cache=True)
-def sense_kernel(mask, x, y, cos_h, sin_h, mount_x, mount_y, cos_beam, sin_beam, rule_mask, closer_than,
+@njit(cache=True, nogil=True)
+def sense_kernel(mask, buf, x, y, cos_h, sin_h, mount_x, mount_y, cos_beam, sin_beam, rule_mask, closer_than,
                  min_beams, min_valid, cull_m, range_min, range_max, sd_m, sd_frac, circles, segments,
-                 streams, buf, outcome):
+                 streams, outcome):
     """outcome[i] = first firing rule, n_rules if none, -1 if not mask[i]."""
     n_rules = closer_than.shape[0]
     n_beams = cos_beam.shape[0]
@@ -309,28 +333,40 @@ def sense_kernel(mask, x, y, cos_h, sin_h, mount_x, mount_y, cos_beam, sin_beam,
         oy = y[i] + sh * mount_x + ch * mount_y
         if distance_to_walls(ox, oy, circles, segments) > cull_m:
             continue  # every beam is longer than any reading that could fire
+        # Beams are read lazily, rule by rule, and a rule stops reading once it fires: the
+        # outcome is the first rule that fires, so later beams cannot change it. A beam
+        # longer than cull_m cannot fire any rule either, so its noise is not drawn.
         for j in range(n_beams):
-            dx = ch * cos_beam[j] - sh * sin_beam[j]
-            dy = sh * cos_beam[j] + ch * sin_beam[j]
-            t = ray_distance(ox, oy, dx, dy, circles, segments, np.inf)
-            z = 0.0
-            if noisy and range_min <= t <= range_max:
-                z = normal(streams, i)
-            buf[j] = rep117_reading(t, z, range_min, range_max, sd_m, sd_frac)
+            buf[j] = np.nan
         for q in range(n_rules):
             thr = closer_than[q]
+            need = min_beams[q]
             count = 0
             for j in range(n_beams):
+                if not rule_mask[q, j]:
+                    continue
                 r = buf[j]
-                if rule_mask[q, j] and r < thr and (r > min_valid or r == -np.inf):
+                if r != r:
+                    dx = ch * cos_beam[j] - sh * sin_beam[j]
+                    dy = sh * cos_beam[j] + ch * sin_beam[j]
+                    t = ray_distance(ox, oy, dx, dy, circles, segments, np.inf)
+                    if t > cull_m:
+                        r = t
+                    else:
+                        z = normal(streams, i) if noisy and range_min <= t <= range_max else 0.0
+                        r = rep117_reading(t, z, range_min, range_max, sd_m, sd_frac)
+                    buf[j] = r
+                if r < thr and (r > min_valid or r == -np.inf):
                     count += 1
-            if count >= min_beams[q]:
+                    if count >= need:
+                        break
+            if count >= need:
                 outcome[i] = q
                 break
 
 
-@njit(cache=True)
-def act_kernel(kind, params, fv, fw, left, right, ticked, pause, pause_from_outcome, outcome, pause_outcome, dt,
+@njit(cache=True, nogil=True)
+def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params, fv, fw, outcome, pause_outcome,
                limits, ramp_tol, circles, segments, x, y, heading, cos_h, sin_h, gap_lb, v, w, contact, streams,
                prog, busy):
     """Start programs where ticked (actuation noise from each robot's stream, one draw per

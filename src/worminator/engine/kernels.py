@@ -69,19 +69,3 @@ def chosen_sets_csr(ptr, cells, choice, out_ptr, out_cells):
                 n += 1
         out_ptr[b + 1] = n
     return n
-
-
-@nb.njit(cache=True, boundscheck=False)
-def gather_lanes(stateT, lanes, out):
-    """out[:, k] = stateT[:, lanes[k]] for (N, B) stateT and (N, K) out (both C order)."""
-    for i in range(stateT.shape[0]):
-        for k in range(lanes.shape[0]):
-            out[i, k] = stateT[i, lanes[k]]
-
-
-@nb.njit(cache=True, boundscheck=False)
-def scatter_lanes(stateT, lanes, sub):
-    """stateT[:, lanes[k]] = sub[:, k]: the inverse of :func:`gather_lanes`."""
-    for i in range(stateT.shape[0]):
-        for k in range(lanes.shape[0]):
-            stateT[i, lanes[k]] = sub[i, k]

@@ -20,8 +20,6 @@ from worminator.engine.kernels import (
     deliver,
     deliver_serial,
     empty3,
-    gather_lanes,
-    scatter_lanes,
 )
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
@@ -33,6 +31,7 @@ from worminator.models.busbice import (
     run_busbice_lanes,
     run_busbice_lanes_serial,
     run_busbice_serial,
+    sums_fit_int16,
 )
 from worminator.models.lif import LIFModel, run_lif
 from worminator.models.lif_lanes import run_lif_lanes
@@ -231,16 +230,13 @@ class Simulation:
             active = None
         if active is not None and B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel and np.count_nonzero(active) * 2 < B:
             # Busy robots' brains do not tick: run the lane kernel on the active instances
-            # only (gathered into contiguous lanes), so the cost follows the active count
-            # (when fewer than half tick; otherwise masked lanes are cheaper than the gather).
+            # only (mapped onto lanes), so the cost follows the active count (when fewer
+            # than half tick; otherwise masked lanes are cheaper than the mapping).
             idx = np.flatnonzero(active)
             left = np.zeros(B, np.int64)
             right = np.zeros(B, np.int64)
             if idx.size:
-                subT = np.empty((acc.shape[1], idx.size), acc.dtype)
-                gather_lanes(acc.T, idx, subT)
-                ml, mr = self._tick_busbice_sets(subT.T, ptr, cells, choice[idx], None)
-                scatter_lanes(acc.T, idx, subT)
+                ml, mr = self._tick_busbice_sets(acc, ptr, cells, choice[idx], None, lanes=idx)
                 left[idx], right[idx] = ml, mr
             self.tick += 1
             return TickResult(None, left, right)
@@ -248,9 +244,10 @@ class Simulation:
         self.tick += 1
         return TickResult(None, ml, mr)
 
-    def _tick_busbice_sets(self, acc, ptr, cells, choice, active):
-        """One tick of ``acc`` (n, N) (a view or a gathered copy); returns (L, R) (n,)."""
-        B = acc.shape[0]
+    def _tick_busbice_sets(self, acc, ptr, cells, choice, active, lanes=None):
+        """One tick of ``acc`` (B, N), or of its instances ``lanes`` (the lane kernel only);
+        returns (L, R) (n,) for the n instances ticked."""
+        B = acc.shape[0] if lanes is None else lanes.shape[0]
         key = (B, id(self.network))
         c = self._scratch.get(key) if self._scratch else None
         if c is None:
@@ -273,12 +270,15 @@ class Simulation:
         e, z1, ev = c["e"], c["z1"], c["ev"]
         common = (self._left, self._right, self._reset_cells, act, z1, e, c["inst_ptr"], c["inst_cell"][:n],
                   z1, e, ev, e, ev, c["headroom"], e, c["e3"], c["e3b"], c["motor"])
-        if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel:
+        if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel or lanes is not None:
             in_ptr, in_pre, in_w, in_split, out_w = self._csc
             overflow = np.zeros(((B + LANE_BLOCK - 1) // LANE_BLOCK, 3), np.int64)
             kernel = run_busbice_lanes if B > LANE_BLOCK and B >= PARALLEL_MIN_WORK // 8 else run_busbice_lanes_serial
-            kernel(acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w, in_split,
-                   self.network.indptr, self.network.post, out_w, synchronous, *common, overflow)
+            kernel(acc.T, e if lanes is None else lanes, pop.params["threshold"], pop.params["can_fire"], in_ptr,
+                   in_pre, in_w, in_split, self.network.indptr, self.network.post, out_w, synchronous, *common,
+                   overflow)
+            if lanes is not None and overflow[:, 0].max() >= 0:
+                overflow[:, 2] = lanes[overflow[:, 2]]
         else:
             overflow = np.zeros((B, 3), np.int64)
             kernel = run_busbice if B > 1 and B >= PARALLEL_MIN_WORK // 8 else run_busbice_serial
@@ -288,6 +288,32 @@ class Simulation:
         self._raise_overflow(overflow, 0, acc.dtype)
         m = c["motor"][0]
         return m[:, 0].copy(), m[:, 1].copy()
+
+    def busbice_plan(self) -> tuple | None:
+        """The busbice brain as flat arrays for compiled callers that tick it themselves
+        (:mod:`worminator.loop.fused`), or None where this simulation has no fused busbice
+        path (another model, non-integer weights, declared stimuli, the lane kernel off).
+
+        (accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
+        out_w, synchronous, left, right, reset_cells, headroom, weight): accT is the (N, B)
+        state itself (updated in place); in_w/out_w are in the lane kernel's sum dtype
+        (:func:`~worminator.models.busbice.tick_lanes`); weight is the CSR int64 weights
+        of the per-instance kernel. Valid until the next reset or set_network.
+        """
+        if not self._fused_busbice or self.stimuli or not self.lane_kernel:
+            return None
+        pop = self.network.populations[0]
+        acc = self._state[0]["acc"]
+        in_ptr, in_pre, in_w, in_split, out_w = self._csc
+        dt = np.int16 if sums_fit_int16(in_ptr, in_w) else acc.dtype
+        return (acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w.astype(dt), in_split,
+                self.network.indptr, self.network.post, out_w.astype(dt), pop.model.order == "synchronous",
+                self._left, self._right, self._reset_cells, int(np.iinfo(acc.dtype).max) - self._max_in, self._w_int)
+
+    def raise_overflow(self, overflow, tick_offset: int = 0) -> None:
+        """SimulationError for the first detected overflow in ``overflow`` (rows of tick,
+        cell, instance; tick -1: none), ticks counted from ``self.tick + tick_offset``."""
+        self._raise_overflow(overflow, tick_offset, self._state[0]["acc"].dtype)
 
     def _raise_overflow(self, overflow, tick_offset, dtype) -> None:
         if overflow[:, 0].max() >= 0:
@@ -421,8 +447,8 @@ class Simulation:
             in_ptr, in_pre, in_w, in_split, out_w = self._csc
             overflow = np.zeros(((B + LANE_BLOCK - 1) // LANE_BLOCK, 3), np.int64)
             kernel = run_busbice_lanes if B > LANE_BLOCK and B * n_ticks >= PARALLEL_MIN_WORK else run_busbice_lanes_serial
-            kernel(acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w, in_split,
-                              self.network.indptr, self.network.post, out_w, synchronous, *common, overflow)
+            kernel(acc.T, np.zeros(0, np.int64), pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w,
+                   in_split, self.network.indptr, self.network.post, out_w, synchronous, *common, overflow)
         else:
             overflow = np.zeros((B, 3), np.int64)
             kernel = run_busbice if B > 1 and B * n_ticks >= PARALLEL_MIN_WORK else run_busbice_serial

@@ -18,26 +18,24 @@ from __future__ import annotations
 import math
 from importlib import metadata
 
+import numba
 import numpy as np
-from numba import njit
 
-from worminator.body.motor_map import (
-    BACKWARD,
-    FORWARD,
-    KIND_BUSBICE,
-    MAX_SEGMENTS,
-    P_NSEG,
-    ROTATE_LEFT,
-    ROTATE_RIGHT,
-    SEG0,
-)
+from worminator.body.motor_map import KIND_BUSBICE
 from worminator.body.world import World
 from worminator.connectome.types import Connectome
 from worminator.engine import Network, Simulation, compile_network
 from worminator.errors import ConfigError
+from worminator.loop import fused
 from worminator.loop.config import LoopConfig
 from worminator.loop.trajectory import ACTION_CODE, Trajectories
 from worminator.models.busbice import BusbiceModel
+from worminator.models.simd import thread_pool
+
+#: periods per compiled call of a run (a progress-bar update each)
+CHUNK_PERIODS = 250
+#: the compiled run gives each thread at least this many robots (fewer: one thread)
+MIN_ROBOTS_PER_THREAD = 64
 
 
 class ClosedLoop:
@@ -84,8 +82,11 @@ class ClosedLoop:
                               random_initial_state=config.random_initial_state)
         self._ablations: dict[str, np.ndarray] = {}
         self._pending: np.ndarray | None = None  # (B, N) electrode stimulations not yet delivered
-        self._record = self.sim.network.select(config.record_cells) if config.record_cells else None
+        self._record_cells = self.sim.network.select(config.record_cells) if config.record_cells else None
         self.want_fired = False
+        #: run() executes whole chunks of periods in compiled code where it can (the same
+        #: result as step() by step(); :mod:`worminator.loop.fused`); False: step() by step().
+        self.compiled_run = True
         self.reset()
 
     # -- wiring ---------------------------------------------------------------------------
@@ -239,7 +240,7 @@ class ClosedLoop:
         if e.kind != KIND_BUSBICE:
             return np.full(self.n_robots, ACTION_CODE["drive"], np.int8)
         out = np.empty(self.n_robots, np.int8)
-        _classify_programs(e.prog, out)
+        fused.classify_programs(e.prog, out)
         return out
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> Trajectories:
@@ -248,37 +249,91 @@ class ClosedLoop:
         n_ticks = int(math.floor(duration / self.brain_dt_s + 1e-9))
         traj = Trajectories.allocate(n_ticks, self.n_robots, config=self.describe(), versions=versions())
         states = None
-        if self._record is not None:
-            states = np.zeros((n_ticks, self.n_robots, self._record.size), self.sim.state.dtype)
+        if self._record_cells is not None:
+            states = np.zeros((n_ticks, self.n_robots, self._record_cells.size), self.sim.state.dtype)
         bar = None
         if progress and n_ticks:
             from tqdm import tqdm
 
             bar = tqdm(total=n_ticks, unit="tick", desc=f"{self.n_robots} robot(s)", leave=False)
-        w = self.world
-        for t in range(n_ticks):
-            self.step()
-            traj.t_s[t] = self.t_s
-            traj.x_m[t] = w.x_m
-            traj.y_m[t] = w.y_m
-            traj.heading_rad[t] = w.heading_rad
-            traj.v_mps[t] = w.v_mps
-            traj.omega_radps[t] = w.omega_radps
-            traj.touch[t] = self.ticked & self._touch
-            traj.ticked[t] = self.ticked
-            traj.action[t] = self.action
-            traj.motor_left[t] = self.motor_left
-            traj.motor_right[t] = self.motor_right
-            if states is not None:
-                states[t] = self.sim.state[:, self._record]
-            if bar is not None and (t % 50 == 49 or t == n_ticks - 1):
-                bar.update(t + 1 - bar.n)
+        t = 0
+        compiled = self.compiled_run and states is None and self.sim.busbice_plan() is not None
+        while t < n_ticks:
+            if compiled and self._pending is None:
+                n = min(CHUNK_PERIODS, n_ticks - t)
+                self._run_compiled(traj, t, n)
+            else:
+                n = 1
+                self.step()
+                self._record(traj, t, states)
+            t += n
+            if bar is not None and (t % 50 < n or t == n_ticks):
+                bar.update(t - bar.n)
         if bar is not None:
             bar.close()
         if states is not None:
             traj.neural_state = states
-            traj.neural_cells = tuple(self.network.cells[i] for i in self._record)
+            traj.neural_cells = tuple(self.network.cells[i] for i in self._record_cells)
         return traj
+
+    def _record(self, traj: Trajectories, t: int, states) -> None:
+        """Row t of the trajectories (and neural states) after a step()."""
+        w = self.world
+        traj.t_s[t] = self.t_s
+        traj.x_m[t] = w.x_m
+        traj.y_m[t] = w.y_m
+        traj.heading_rad[t] = w.heading_rad
+        traj.v_mps[t] = w.v_mps
+        traj.omega_radps[t] = w.omega_radps
+        traj.touch[t] = self.ticked & self._touch
+        traj.ticked[t] = self.ticked
+        traj.action[t] = self.action
+        traj.motor_left[t] = self.motor_left
+        traj.motor_right[t] = self.motor_right
+        if states is not None:
+            states[t] = self.sim.state[:, self._record_cells]
+
+    def _run_compiled(self, traj: Trajectories, t0: int, n: int) -> None:
+        """Rows t0..t0+n-1 of ``traj``: n periods of every robot in compiled code, the
+        robots split over threads (:mod:`worminator.loop.fused`; same result as n step()s)."""
+        plan = self.sim.busbice_plan()
+        B = self.n_robots
+        k = max(1, min(numba.get_num_threads(), B // MIN_ROBOTS_PER_THREAD))
+        bounds = [(c * B // k, (c + 1) * B // k) for c in range(k)]
+        key = (B, k, id(self._fire_sets))
+        if getattr(self, "_fused_key", None) != key:
+            max_set = int(np.diff(self._fire_sets[0]).max(initial=0))
+            self._fused_scratch = [fused.make_scratch(B, hi - lo, max_set, self.world.beam_buffer_size)
+                                   for lo, hi in bounds]
+            self._fused_faults = [np.zeros(3, np.int64) for _ in bounds]
+            self._fused_key = key
+        w = self.world
+        out = tuple(getattr(traj, c) for c in fused.OUT_COLUMNS)
+        ptr, cells = self._fire_sets
+        args = [(n, t0, lo, self._substeps, self.physics_dt_s, plan, w.sense_state(lo, hi), w.act_state(lo, hi), ptr,
+                 cells, self._touch[lo:hi], out, self._fused_scratch[c], self._fused_faults[c])
+                for c, (lo, hi) in enumerate(bounds)]
+        if k == 1:
+            done = [fused.run_periods(*args[0])]
+        else:
+            pool = thread_pool()
+            futures = [pool.submit(fused.run_periods, *a) for a in args[1:]]
+            done = [fused.run_periods(*args[0])] + [f.result() for f in futures]
+        if min(done) < n:
+            c = int(np.argmin(done))
+            fault = self._fused_faults[c]
+            overflow = np.array([[0, fault[1], fault[2]]], np.int64)
+            self.sim.raise_overflow(overflow, tick_offset=int(fault[0]))
+        last = t0 + n - 1
+        traj.t_s[t0:t0 + n] = (self.n_ticks + 1 + np.arange(n)) * self.brain_dt_s
+        self.ticked = traj.ticked[last].copy()
+        self.action = traj.action[last].copy()
+        self.motor_left = traj.motor_left[last].copy()
+        self.motor_right = traj.motor_right[last].copy()
+        self.n_ticks += n
+        self.sim.tick += n
+        for _ in range(n * self._substeps):
+            w.time_s += self.physics_dt_s
 
     def describe(self) -> dict:
         """The run's full configuration: the LoopConfig plus the network's perturbations."""
@@ -290,29 +345,6 @@ class ClosedLoop:
         d["brain_dt_s"] = self.brain_dt_s
         d["physics_dt_s"] = self.physics_dt_s
         return d
-
-
-_CODE_STOP, _CODE_FWD, _CODE_BWD = ACTION_CODE["stop"], ACTION_CODE["forward"], ACTION_CODE["backward"]
-_CODE_LEFT, _CODE_RIGHT = ACTION_CODE["rotate_left"], ACTION_CODE["rotate_right"]
-
-
-@njit(cache=True)
-def _classify_programs(prog, out):
-    """Action code of each robot's program (MotorExecutor.prog rows): translation wins
-    over rotation, else stop."""
-    for i in range(prog.shape[0]):
-        code = _CODE_STOP
-        for k in range(min(int(prog[i, P_NSEG]), MAX_SEGMENTS)):
-            s = int(prog[i, SEG0 + 4 * k])
-            if s == BACKWARD:
-                code = _CODE_BWD
-            elif s == FORWARD and code != _CODE_BWD:
-                code = _CODE_FWD
-            elif s == ROTATE_LEFT and code == _CODE_STOP:
-                code = _CODE_LEFT
-            elif s == ROTATE_RIGHT and code == _CODE_STOP:
-                code = _CODE_RIGHT
-        out[i] = code
 
 
 def versions() -> dict[str, str]:

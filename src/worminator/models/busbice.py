@@ -470,10 +470,44 @@ def _lanes_reset(typingctx, a, rows, active):
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
+def sums_fit_int16(in_ptr, in_w):
+    """Whether the lane kernel may sum in 16 bits: every cell's |in-weights| add up to
+    less than 2**14 (network input plus electrode input then stays below 2**15)."""
+    widest = 0
+    for i in range(in_ptr.shape[0] - 1):
+        s = 0
+        for k in range(in_ptr[i], in_ptr[i + 1]):
+            w = in_w[k]
+            s += w if w >= 0 else -w
+        widest = max(widest, s)
+    return 2 * widest < 32768
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def tick_lanes(accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous,
+               left, right, reset_cells, headroom, inst_ptr, inst_cell, active, motor, overflow):
+    """One tick of the instances ``lanes`` (columns of accT (N, B)), lane k firing the
+    electrode cells inst_cell[inst_ptr[k]:inst_ptr[k+1]]; the closed loop's brain tick.
+
+    in_w, out_w: already in the sum dtype (int16 where :func:`sums_fit_int16`, else the
+    state's). active: (1, n) all True; motor: (1, n, 2) out; overflow: (blocks, 3) out, as
+    for ``_run_busbice_lanes_range`` (instance = position in ``lanes``).
+    """
+    z1 = np.zeros(2, np.int64)
+    e = np.zeros(0, np.int64)
+    ev = np.zeros(0, accT.dtype)
+    _lanes_blocks(0, n_lane_blocks(lanes.shape[0]), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
+                  out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, z1, e, inst_ptr, inst_cell,
+                  z1, e, ev, e, ev, headroom, e, np.zeros((0, 0, 0), accT.dtype), np.zeros((0, 0, 0), np.bool_), motor,
+                  overflow)
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_busbice_lanes_range(
     blk_lo,
     blk_hi,
     accT,  # (N, B) int32/int64, updated in place
+    lanes,  # (n,) int64: the instances (columns of accT) to run, or empty for all B
     threshold,  # (N,) int64
     can_fire,  # (N,) bool
     in_ptr,  # (N+1,) int64 CSC by post
@@ -506,38 +540,33 @@ def _run_busbice_lanes_range(
 ):
     """Blocks blk_lo..blk_hi-1 of LANE_BLOCK instances, all ticks (see the section comment).
 
+    With ``lanes``, instance k of every per-instance array (active, inst_ptr, motor, ...)
+    is column ``lanes[k]`` of accT: the closed loop ticks only the robots not busy with a
+    motor program, without gathering their state into a batch of its own first.
+
     Sums run in 16 bits when every cell's |in-weights| sum to less than 2**14 (so that
     network input plus electrode input stays below 2**15), else in the weights' dtype.
     """
-    n_cells = in_ptr.shape[0] - 1
-    widest = 0
-    for i in range(n_cells):
-        s = 0
-        for k in range(in_ptr[i], in_ptr[i + 1]):
-            w = in_w[k]
-            s += w if w >= 0 else -w
-        widest = max(widest, s)
-    if 2 * widest < 32768:
-        _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16), in_split,
+    if sums_fit_int16(in_ptr, in_w):
+        _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16), in_split,
                       out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells, active,
                       shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                       clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
     else:
-        _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_w.astype(accT.dtype), in_split,
+        _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(accT.dtype), in_split,
                       out_ptr, out_post, out_w.astype(accT.dtype), synchronous, left, right, reset_cells, active,
                       shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                       clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
-def _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w,
+def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w,
                   synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
                   inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
                   rec_fired, motor, overflow):
-    n_cells, n_inst = accT.shape
-    n_ticks = active.shape[0]
-    use_inst = inst_ptr.shape[0] > 1
-    one = np.int64(1)
+    n_cells = accT.shape[0]
+    mapped = lanes.shape[0] > 0
+    n_inst = lanes.shape[0] if mapped else accT.shape[1]
     # thresholds and headroom clipped into the state's range (same comparisons on |a|)
     top = np.iinfo(accT.dtype).max
     thr = np.empty(n_cells, dtype=accT.dtype)
@@ -545,103 +574,146 @@ def _lanes_blocks(blk_lo, blk_hi, accT, threshold, can_fire, in_ptr, in_pre, in_
         x = min(threshold[i], top)
         thr[i] = max(x, -top)
     room = max(min(headroom, top), 0)
+    # Scratch allocated once per call, not per block: a one-tick call (the closed loop)
+    # would otherwise spend more on allocating and zeroing than on the tick. Every tick
+    # leaves stim, electrode and marked as it found them (zero).
+    fired = np.zeros(n_cells, dtype=np.int64)  # lane bits
+    electrode = np.zeros(n_cells, dtype=np.int64)  # lane bits of electrode-fired cells
+    stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
+    totals = np.zeros((2, LANE_BLOCK), dtype=np.int64)
+    marked = np.zeros(n_cells, dtype=np.bool_)
+    union = np.empty(n_cells, dtype=np.int64)
+    # One tick runs on the state in place (rows of the view are strided); several ticks run
+    # on a contiguous copy of the block, which stays in cache from tick to tick (the
+    # strided rows, 8 B x n_inst apart, would collide in the cache's sets).
+    in_place = active.shape[0] == 1 and not mapped
+    padded = np.zeros((n_cells if n_inst % LANE_BLOCK or not in_place else 0, LANE_BLOCK), dtype=accT.dtype)
     for blk in range(blk_lo, blk_hi):
         b0 = blk * LANE_BLOCK
         n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
-        # block state: padding lanes stay inactive (and zero)
-        a = np.zeros((n_cells, LANE_BLOCK), dtype=accT.dtype)
-        for i in range(n_cells):
-            for l in range(n_lanes):
-                a[i, l] = accT[i, b0 + l]
-        fired = np.zeros(n_cells, dtype=np.int64)  # lane bits
-        electrode = np.zeros(n_cells, dtype=np.int64)  # lane bits of electrode-fired cells
-        stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
-        total_l = np.zeros(LANE_BLOCK, dtype=np.int64)
-        total_r = np.zeros(LANE_BLOCK, dtype=np.int64)
-        marked = np.zeros(n_cells, dtype=np.bool_)
-        union = np.empty(n_cells, dtype=np.int64)
         overflow[blk, 0] = -1
-        for t in range(n_ticks):
-            act = np.int64(0)
-            for l in range(n_lanes):
-                if active[t, b0 + l]:
-                    act |= one << l
-            for k in range(inject_ptr[t], inject_ptr[t + 1]):
-                c = inject_cell[k]
-                for l in range(n_lanes):
-                    if (act >> l) & 1:
-                        a[c, l] += inject_value[k]
-            for k in range(clamp_cell.shape[0]):
-                for l in range(LANE_BLOCK):
-                    a[clamp_cell[k], l] = clamp_value[k]
-            # 1. fired lanes of every cell, and the overflow guard
-            bad = headroom < 0
-            for i in range(n_cells):
-                bad |= _lanes_threshold(a, fired, act, i, thr[i], can_fire[i], room) != 0
-            if bad:
+        if n_lanes == LANE_BLOCK and in_place:
+            _block_ticks(accT[:, b0:b0 + LANE_BLOCK], blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre,
+                         in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active,
+                         shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
+                         clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired,
+                         electrode, stim, totals, marked, union)
+        else:
+            # padding lanes (of a last, partial block) stay inactive and zero
+            if mapped:
+                for i in range(n_cells):
+                    for l in range(LANE_BLOCK):
+                        padded[i, l] = accT[i, lanes[b0 + l]] if l < n_lanes else 0
+            else:
+                for i in range(n_cells):
+                    for l in range(LANE_BLOCK):
+                        padded[i, l] = accT[i, b0 + l] if l < n_lanes else 0
+            _block_ticks(padded, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split,
+                         out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr,
+                         shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
+                         clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode,
+                         stim, totals, marked, union)
+            if mapped:
                 for i in range(n_cells):
                     for l in range(n_lanes):
-                        v = a[i, l]
-                        if (v if v >= 0 else -v) > headroom and overflow[blk, 0] < 0:
-                            overflow[blk, 0] = t
-                            overflow[blk, 1] = i
-                            overflow[blk, 2] = b0 + l
-                break
-            # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
-            #    then one masked push of its out-weights
-            n_union = 0
-            for k in range(shared_ptr[t], shared_ptr[t + 1]):
-                s = shared_cell[k]
-                if not marked[s]:
-                    marked[s] = True
-                    union[n_union] = s
-                    n_union += 1
-                electrode[s] = act
-            if use_inst:
-                for l in range(n_lanes):
-                    if (act >> l) & 1 == 0:
-                        continue
-                    q = t * n_inst + b0 + l
-                    for k in range(inst_ptr[q], inst_ptr[q + 1]):
-                        s = inst_cell[k]
-                        if not marked[s]:
-                            marked[s] = True
-                            union[n_union] = s
-                            n_union += 1
-                        electrode[s] |= one << l
-            for u in range(n_union):
-                s = union[u]
-                _lanes_push(stim, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
-            # 3. every cell pulls from its fired in-edges and updates
-            for i in range(n_cells):
-                _lanes_update(a, fired, stim, act, in_pre, in_w, in_ptr[i], in_split[i], in_ptr[i + 1], i, synchronous)
-            for u in range(n_union):
-                s = union[u]
-                marked[s] = False
-                electrode[s] = 0
-                _lanes_clear(stim, out_post, out_ptr[s], out_ptr[s + 1])
-            for k in range(clamp_cell.shape[0]):
-                for l in range(LANE_BLOCK):
-                    a[clamp_cell[k], l] = clamp_value[k]
-            # 4. motor readout and reset
-            _lanes_sum(a, left, total_l)
-            _lanes_sum(a, right, total_r)
+                        accT[i, lanes[b0 + l]] = padded[i, l]
+            else:
+                for i in range(n_cells):
+                    for l in range(n_lanes):
+                        accT[i, b0 + l] = padded[i, l]
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
+                 out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
+                 inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
+                 rec_fired, motor, overflow, fired, electrode, stim, totals, marked, union):
+    """Every tick of one block: ``a`` (N, LANE_BLOCK) is its state (a view of the batch's
+    or a padded copy); lanes n_lanes.. are padding."""
+    n_cells = a.shape[0]
+    n_ticks = active.shape[0]
+    use_inst = inst_ptr.shape[0] > 1
+    one = np.int64(1)
+    total_l = totals[0]
+    total_r = totals[1]
+    for t in range(n_ticks):
+        act = np.int64(0)
+        for l in range(n_lanes):
+            if active[t, b0 + l]:
+                act |= one << l
+        for k in range(inject_ptr[t], inject_ptr[t + 1]):
+            c = inject_cell[k]
             for l in range(n_lanes):
-                on = (act >> l) & 1
-                motor[t, b0 + l, 0] = total_l[l] if on else 0
-                motor[t, b0 + l, 1] = total_r[l] if on else 0
-            _lanes_reset(a, reset_cells, act)
-            if rec_state.shape[0] > 0:
-                for l in range(n_lanes):
-                    for r in range(rec_cells.shape[0]):
-                        rec_state[t, b0 + l, r] = a[rec_cells[r], l]
-            if rec_fired.shape[0] > 0:
-                for l in range(n_lanes):
-                    for i in range(n_cells):
-                        rec_fired[t, b0 + l, i] = (fired[i] >> l) & 1
+                if (act >> l) & 1:
+                    a[c, l] += inject_value[k]
+        for k in range(clamp_cell.shape[0]):
+            for l in range(LANE_BLOCK):
+                a[clamp_cell[k], l] = clamp_value[k]
+        # 1. fired lanes of every cell, and the overflow guard
+        bad = headroom < 0
         for i in range(n_cells):
+            bad |= _lanes_threshold(a, fired, act, i, thr[i], can_fire[i], room) != 0
+        if bad:
+            for i in range(n_cells):
+                for l in range(n_lanes):
+                    v = a[i, l]
+                    if (v if v >= 0 else -v) > headroom and overflow[blk, 0] < 0:
+                        overflow[blk, 0] = t
+                        overflow[blk, 1] = i
+                        overflow[blk, 2] = b0 + l
+            return
+        # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
+        #    then one masked push of its out-weights
+        n_union = 0
+        for k in range(shared_ptr[t], shared_ptr[t + 1]):
+            s = shared_cell[k]
+            if not marked[s]:
+                marked[s] = True
+                union[n_union] = s
+                n_union += 1
+            electrode[s] = act
+        if use_inst:
             for l in range(n_lanes):
-                accT[i, b0 + l] = a[i, l]
+                if (act >> l) & 1 == 0:
+                    continue
+                q = t * n_inst + b0 + l
+                for k in range(inst_ptr[q], inst_ptr[q + 1]):
+                    s = inst_cell[k]
+                    if not marked[s]:
+                        marked[s] = True
+                        union[n_union] = s
+                        n_union += 1
+                    electrode[s] |= one << l
+        for u in range(n_union):
+            s = union[u]
+            _lanes_push(stim, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
+        # 3. every cell pulls from its fired in-edges and updates
+        for i in range(n_cells):
+            _lanes_update(a, fired, stim, act, in_pre, in_w, in_ptr[i], in_split[i], in_ptr[i + 1], i, synchronous)
+        for u in range(n_union):
+            s = union[u]
+            marked[s] = False
+            electrode[s] = 0
+            _lanes_clear(stim, out_post, out_ptr[s], out_ptr[s + 1])
+        for k in range(clamp_cell.shape[0]):
+            for l in range(LANE_BLOCK):
+                a[clamp_cell[k], l] = clamp_value[k]
+        # 4. motor readout and reset
+        _lanes_sum(a, left, total_l)
+        _lanes_sum(a, right, total_r)
+        for l in range(n_lanes):
+            on = (act >> l) & 1
+            motor[t, b0 + l, 0] = total_l[l] if on else 0
+            motor[t, b0 + l, 1] = total_r[l] if on else 0
+        _lanes_reset(a, reset_cells, act)
+        if rec_state.shape[0] > 0:
+            for l in range(n_lanes):
+                for r in range(rec_cells.shape[0]):
+                    rec_state[t, b0 + l, r] = a[rec_cells[r], l]
+        if rec_fired.shape[0] > 0:
+            for l in range(n_lanes):
+                for i in range(n_cells):
+                    rec_fired[t, b0 + l, i] = (fired[i] >> l) & 1
 
 
 def run_busbice(acc, *args):
@@ -652,7 +724,8 @@ def run_busbice(acc, *args):
         _run_busbice_range(0, n, acc, *args)
         return
     pool = _thread_pool()
-    futures = [pool.submit(_run_busbice_range, c * n // k, (c + 1) * n // k, acc, *args) for c in range(k)]
+    futures = [pool.submit(_run_busbice_range, c * n // k, (c + 1) * n // k, acc, *args) for c in range(1, k)]
+    _run_busbice_range(0, n // k, acc, *args)
     for f in futures:
         f.result()
 
@@ -663,20 +736,24 @@ def run_busbice_serial(acc, threshold, can_fire, indptr, post, weight, synchrono
     _run_busbice_range(0, acc.shape[0], acc, threshold, can_fire, indptr, post, weight, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
 
 
-def run_busbice_lanes(accT, *args):
-    """Lane-parallel busbice over blocks of LANE_BLOCK instances, blocks split over threads.
+def run_busbice_lanes(accT, lanes, *args):
+    """Lane-parallel busbice over blocks of LANE_BLOCK instances, blocks split over threads
+    (``lanes``: see ``_run_busbice_lanes_range``).
 
     Python threads over the GIL-free block kernel rather than numba's ``parallel=True``:
     numba cannot cache a parallel function that calls this kernel ("dynamic globals"), and
     recompiling it costs 10-20 s in every new process.
     """
-    n = int(n_lane_blocks(accT.shape[1]))
+    n = int(n_lane_blocks(lanes.shape[0] if lanes.shape[0] else accT.shape[1]))
     k = min(n, nb.get_num_threads())
     if k <= 1:
-        _run_busbice_lanes_range(0, n, accT, *args)
+        _run_busbice_lanes_range(0, n, accT, lanes, *args)
         return
+    # the calling thread runs the first share itself: one thread hand-off fewer
     pool = _thread_pool()
-    futures = [pool.submit(_run_busbice_lanes_range, c * n // k, (c + 1) * n // k, accT, *args) for c in range(k)]
+    futures = [pool.submit(_run_busbice_lanes_range, c * n // k, (c + 1) * n // k, accT, lanes, *args)
+               for c in range(1, k)]
+    _run_busbice_lanes_range(0, n // k, accT, lanes, *args)
     for f in futures:
         f.result()
 
@@ -684,6 +761,7 @@ def run_busbice_lanes(accT, *args):
 
 
 @nb.njit(cache=True)
-def run_busbice_lanes_serial(accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+def run_busbice_lanes_serial(accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
     """Lane-parallel busbice over blocks of LANE_BLOCK instances. On the calling thread (no thread start-up cost: small batches, one tick)."""
-    _run_busbice_lanes_range(0, n_lane_blocks(accT.shape[1]), accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+    n = lanes.shape[0] if lanes.shape[0] else accT.shape[1]
+    _run_busbice_lanes_range(0, n_lane_blocks(n), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)

@@ -308,6 +308,7 @@ def run_lif_lanes(v, *args):
         _run_lif_lanes_range(0, n, v, *args)
         return
     pool = _thread_pool()
-    futures = [pool.submit(_run_lif_lanes_range, c * n // k, (c + 1) * n // k, v, *args) for c in range(k)]
+    futures = [pool.submit(_run_lif_lanes_range, c * n // k, (c + 1) * n // k, v, *args) for c in range(1, k)]
+    _run_lif_lanes_range(0, n // k, v, *args)  # the calling thread's share: one hand-off fewer
     for f in futures:
         f.result()

@@ -1,0 +1,226 @@
+"""The closed loop compiled: many brain periods of a slice of the robots in one call.
+
+:meth:`ClosedLoop.step` runs a period as kernel calls from Python: sense, the brain's tick,
+act, then the bookkeeping. That suits a caller that intervenes every period (electrodes, a
+Gymnasium agent, the live view), but in a plain run the Python between the kernels and the
+thread hand-offs (about 100 us each on a small VM) cost more than the kernels themselves.
+So :meth:`ClosedLoop.run` hands whole chunks of periods to :func:`run_periods`, one call per
+thread, each over its own slice of the robots. That is exact, not an approximation: robots
+do not interact (see :mod:`worminator.body.world`), each draws from its own random stream,
+and the brain's lanes are independent, so every robot's rollout is bit for bit the one
+``step()`` gives (``tests/loop`` compares the two).
+
+Per period, for robots lo..hi-1, :func:`run_periods` does what ``step()`` does:
+
+1. robots not busy with a motor program sense (``sense_kernel``);
+2. their brains tick, firing the sensor map's electrode set: the per-instance
+   (event-driven) kernel for a few brains, else the lane kernel over just those brains
+   (``tick_lanes``: their state columns mapped onto SIMD lanes);
+3. ``act_kernel`` starts their motor programs and drives every robot (then the physics
+   sub-steps, if the physics step is finer than the brain's);
+4. the trajectory row: pose, velocity, touch, ticked, action, motor sums.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from worminator.body.motor_map import (
+    BACKWARD,
+    FORWARD,
+    KIND_BUSBICE,
+    MAX_SEGMENTS,
+    P_NSEG,
+    ROTATE_LEFT,
+    ROTATE_RIGHT,
+    SEG0,
+)
+from worminator.body.world import act_kernel, sense_kernel
+from worminator.engine.kernels import chosen_sets_csr
+from worminator.loop.trajectory import ACTION_CODE
+from worminator.models.busbice import _run_busbice_range, n_lane_blocks, tick_lanes
+
+#: fewer ticking brains than this in a slice: the per-instance kernel (a lane block costs
+#: the same for 1 brain as for 64).
+ROWS_MAX = 8
+
+#: the trajectory columns run_periods writes, in the order of its ``out`` tuple.
+OUT_COLUMNS = ("x_m", "y_m", "heading_rad", "v_mps", "omega_radps", "touch", "ticked", "action", "motor_left",
+               "motor_right")
+
+_NONE, _DRIVE = ACTION_CODE["none"], ACTION_CODE["drive"]
+_STOP, _FWD, _BWD = ACTION_CODE["stop"], ACTION_CODE["forward"], ACTION_CODE["backward"]
+_LEFT, _RIGHT = ACTION_CODE["rotate_left"], ACTION_CODE["rotate_right"]
+
+
+@njit(cache=True, nogil=True)
+def program_action(prog, i):
+    """Action code of robot i's program (a MotorExecutor.prog row): translation wins over
+    rotation, else stop."""
+    code = _STOP
+    for k in range(min(int(prog[i, P_NSEG]), MAX_SEGMENTS)):
+        s = int(prog[i, SEG0 + 4 * k])
+        if s == BACKWARD:
+            code = _BWD
+        elif s == FORWARD and code != _BWD:
+            code = _FWD
+        elif s == ROTATE_LEFT and code == _STOP:
+            code = _LEFT
+        elif s == ROTATE_RIGHT and code == _STOP:
+            code = _RIGHT
+    return code
+
+
+@njit(cache=True)
+def classify_programs(prog, out):
+    """out[i] = :func:`program_action` of every robot."""
+    for i in range(prog.shape[0]):
+        out[i] = program_action(prog, i)
+
+
+def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
+    """One thread's work arrays for :func:`run_periods` over a slice of n_slice robots."""
+    b, B = n_slice, n_robots_total
+    return (
+        np.empty(beam_buffer_size),  # 0 sense_kernel's beam buffer
+        np.zeros(b, np.bool_),  # 1 ticked
+        np.zeros(b, np.bool_),  # 2 all False: no tick / no pause
+        np.zeros(b),  # 3 left muscle sums (float64, as act takes them)
+        np.zeros(b),  # 4 right
+        np.zeros(b),  # 5 zeros (sub-steps)
+        np.zeros(b, np.int64),  # 6 lanes: absolute robot index of each ticking brain
+        np.zeros(b, np.int64),  # 7 their electrode set
+        np.zeros(max(b, B) + 1, np.int64),  # 8 electrode CSR pointers (per lane, or per robot)
+        np.zeros(b * max(max_set, 1), np.int64),  # 9 electrode CSR cells
+        np.ones((1, max(b, B)), np.bool_),  # 10 active (all True)
+        np.zeros((1, max(b, B), 2), np.int64),  # 11 motor sums out
+        np.zeros((max(n_lane_blocks(b), B), 3), np.int64),  # 12 overflow out
+        np.zeros(b, np.int64),  # 13 left sums (int64, as recorded)
+        np.zeros(b, np.int64),  # 14 right
+    )
+
+
+@njit(cache=True, nogil=True, boundscheck=False)
+def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act_state, fire_ptr, fire_cells, touch,
+                out, scratch, fault):
+    """Run n_periods brain periods of robots lo..lo+b-1 (b = len(touch)); returns how many
+    ran (fewer only on a brain overflow, whose (period, cell, robot) is put in ``fault``).
+
+    brain: :meth:`Simulation.busbice_plan` (the whole batch's state). sense_state,
+    act_state: :meth:`World.sense_state` / :meth:`World.act_state` of the slice. fire_ptr,
+    fire_cells: the sensor map's outcome -> electrode cells (CSR). touch: (b,) bool, the
+    slice's last touch outcome (updated). out: the trajectory arrays (n_ticks, B) in
+    OUT_COLUMNS order, written at rows t0.. and columns lo..; scratch: :func:`make_scratch`.
+    """
+    (accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells,
+     right_cells, reset_cells, headroom, weight) = brain
+    (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr) = scratch
+    ox, oy, oh, ov, ow, otouch, oticked, oaction, oml, omr = out
+    kind = act_state[0]
+    outcome = act_state[4]
+    x, y, heading, v, w = act_state[10], act_state[11], act_state[12], act_state[16], act_state[17]
+    prog = act_state[20]
+    busy = act_state[21]
+    acc = accT.T  # (B, N): the per-instance kernel's view
+    b = touch.shape[0]
+    z1 = np.zeros(2, np.int64)
+    e = np.zeros(0, np.int64)
+    ev = np.zeros(0, accT.dtype)
+    e3 = np.zeros((0, 0, 0), accT.dtype)
+    e3b = np.zeros((0, 0, 0), np.bool_)
+    fault[0] = -1
+    for p in range(n_periods):
+        # 1. sense
+        for k in range(b):
+            tk[k] = not busy[k]
+        sense_kernel(tk, buf, *sense_state)
+        # 2. the brains of the robots that sensed
+        n_act = 0
+        for k in range(b):
+            ml[k] = 0
+            mr[k] = 0
+            if tk[k]:
+                lanes[n_act] = lo + k
+                choice[n_act] = outcome[k]
+                n_act += 1
+        if 0 < n_act < ROWS_MAX:
+            for q in range(n_act):
+                r = lanes[q]
+                c = choice[q]
+                n = 0
+                if c >= 0:
+                    for j in range(fire_ptr[c], fire_ptr[c + 1]):
+                        inst_cell[n] = fire_cells[j]
+                        n += 1
+                inst_ptr[r] = 0
+                inst_ptr[r + 1] = n
+                _run_busbice_range(r, r + 1, acc, threshold, can_fire, out_ptr, out_post, weight, synchronous,
+                                   left_cells, right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell[:n], z1, e,
+                                   ev, e, ev, headroom, e, e3, e3b, motor, overflow)
+                if overflow[r, 0] >= 0:
+                    fault[0] = p
+                    fault[1] = overflow[r, 1]
+                    fault[2] = r
+                    return p
+                ml[r - lo] = motor[0, r, 0]
+                mr[r - lo] = motor[0, r, 1]
+        elif n_act > 0:
+            n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], inst_ptr[:n_act + 1], inst_cell)
+            tick_lanes(accT, lanes[:n_act], threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
+                       out_w, synchronous, left_cells, right_cells, reset_cells, headroom, inst_ptr[:n_act + 1],
+                       inst_cell[:n], active[:, :n_act], motor[:, :n_act], overflow)
+            for blk in range(n_lane_blocks(n_act)):
+                if overflow[blk, 0] >= 0:
+                    fault[0] = p
+                    fault[1] = overflow[blk, 1]
+                    fault[2] = lanes[overflow[blk, 2]]
+                    return p
+            for q in range(n_act):
+                k = lanes[q] - lo
+                ml[k] = motor[0, q, 0]
+                mr[k] = motor[0, q, 1]
+        # 3. motor programs and physics
+        for k in range(b):
+            lf[k] = ml[k]
+            rf[k] = mr[k]
+        act_kernel(lf, rf, tk, no, True, physics_dt, *act_state)
+        for _ in range(substeps - 1):
+            act_kernel(zeros, zeros, no, no, True, physics_dt, *act_state)
+        # 4. the trajectory row
+        row = t0 + p
+        for k in range(b):
+            col = lo + k
+            ticked = tk[k]
+            if ticked:
+                touch[k] = outcome[k] == 0
+            ox[row, col] = x[k]
+            oy[row, col] = y[k]
+            oh[row, col] = heading[k]
+            ov[row, col] = v[k]
+            ow[row, col] = w[k]
+            otouch[row, col] = ticked and touch[k]
+            oticked[row, col] = ticked
+            if not ticked:
+                oaction[row, col] = _NONE
+            elif kind == KIND_BUSBICE:
+                oaction[row, col] = program_action(prog, k)
+            else:
+                oaction[row, col] = _DRIVE
+            oml[row, col] = ml[k]
+            omr[row, col] = mr[k]
+    return n_periods
+
+
+def _refresh_kernel_cache() -> None:
+    from worminator import kernel_cache
+    from worminator.body import KERNEL_MODULES
+
+    pkg = kernel_cache.PACKAGE
+    sources = [pkg / "body" / f"{m}.py" for m in KERNEL_MODULES]
+    sources += [pkg / "models" / "busbice.py", pkg / "models" / "simd.py", pkg / "engine" / "kernels.py",
+                pkg / "loop" / "trajectory.py", pkg / "loop" / "fused.py"]
+    kernel_cache.refresh([run_periods], sources, ("fused",), "closed_loop")
+
+
+_refresh_kernel_cache()
