@@ -141,8 +141,25 @@ def main(argv=None) -> int:
         fmt = lambda x: f"{x:,.0f}" if x == x else "n/a"  # noqa: E731
         print(f"{B:>7} {fmt(ours):>18} {fmt(ours_bb):>19} {fmt(theirs.get('numpy', float('nan'))):>14} "
               f"{fmt(theirs.get('cython', float('nan'))):>14} {ours / best if theirs else float('nan'):>13.1f}x")
+    # The target at 1024 robots is sustained throughput: robots started identically tick in
+    # step at first (cheap periods, while most brains wait for their motor program), then
+    # drift apart; so whole 10-minute runs, the first from the start and the second going on
+    # from where the first ended (desynchronised).
+    from worminator.loop import ClosedLoop, LoopConfig
+
+    loop = ClosedLoop(LoopConfig(n_robots=1024, motor_map="busbice"))
+    loop.run(2.0)
+    loop.reset()
+    for label in ("first 10 minutes", "next 10 minutes"):
+        t0 = time.perf_counter()
+        traj = loop.run(600.0)
+        wall = time.perf_counter() - t0
+        rate = 1024 * traj.n_ticks / wall
+        print(f"1024 robots, busbice motor map, {label}: {rate:,.0f} robot-ticks/s in {wall:.2f} s "
+              f"({traj.ticked.mean():.0%} of brains tick per period; target >= 3,000,000: "
+              f"{'met' if rate >= 3e6 else 'NOT met'})")
     _, wall = worminator_rate(1, 3600.0, "busbice")
-    print(f"one robot-hour at 5 Hz (18000 robot-ticks, busbice motor map): {wall:.2f} s (target < 1 s)")
+    print(f"one robot-hour at 5 Hz (18000 robot-ticks, busbice motor map): {wall:.3f} s (target < 1 s)")
     print(f"(robot-ticks per second; load average {load_average()})")
     return 0
 

@@ -14,8 +14,9 @@ Per period, for robots lo..hi-1, :func:`run_periods` does what ``step()`` does:
 
 1. robots not busy with a motor program sense (``sense_kernel``);
 2. their brains tick, firing the sensor map's electrode set: the per-instance
-   (event-driven) kernel for a few brains, else the lane kernel over just those brains
-   (``tick_lanes``: their state columns mapped onto SIMD lanes);
+   (event-driven) kernel for a few brains; the lane kernel over just those brains
+   (``tick_lanes``: their state columns mapped onto SIMD lanes) for a minority; the lane
+   kernel over the whole slice in place, idle lanes masked, when many tick;
 3. ``act_kernel`` starts their motor programs and drives every robot (then the physics
    sub-steps, if the physics step is finer than the brain's);
 4. the trajectory row: pose, velocity, touch, ticked, action, motor sums.
@@ -44,6 +45,12 @@ from worminator.models.busbice import _run_busbice_range, n_lane_blocks, tick_la
 #: fewer ticking brains than this in a slice: the per-instance kernel (a lane block costs
 #: the same for 1 brain as for 64).
 ROWS_MAX = 8
+
+#: at least this fraction of a slice's brains ticking: the lane kernel runs on the slice's
+#: state in place with the idle lanes masked (about 19 us per block of 64 robots here),
+#: rather than on the ticking brains mapped onto lanes (about 53 us per 64 ticking brains:
+#: their columns are copied in and out).
+IN_PLACE_MIN_FRACTION = 0.35
 
 #: the trajectory columns run_periods writes, in the order of its ``out`` tuple.
 OUT_COLUMNS = ("x_m", "y_m", "heading_rad", "v_mps", "omega_radps", "touch", "ticked", "action", "motor_left",
@@ -98,6 +105,7 @@ def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_si
         np.zeros((max(n_lane_blocks(b), B), 3), np.int64),  # 12 overflow out
         np.zeros(b, np.int64),  # 13 left sums (int64, as recorded)
         np.zeros(b, np.int64),  # 14 right
+        np.zeros((1, b), np.bool_),  # 15 ticked, as the lane kernel's active mask
     )
 
 
@@ -115,7 +123,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     """
     (accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells,
      right_cells, reset_cells, headroom, weight) = brain
-    (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr) = scratch
+    (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr, mask) = scratch
     ox, oy, oh, ov, ow, otouch, oticked, oaction, oml, omr = out
     kind = act_state[0]
     outcome = act_state[4]
@@ -165,6 +173,23 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                     return p
                 ml[r - lo] = motor[0, r, 0]
                 mr[r - lo] = motor[0, r, 1]
+        elif n_act >= IN_PLACE_MIN_FRACTION * b:
+            for k in range(b):
+                mask[0, k] = tk[k]
+            n = chosen_sets_csr(fire_ptr, fire_cells, outcome, inst_ptr[:b + 1], inst_cell)
+            tick_lanes(accT[:, lo:lo + b], e, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
+                       out_w, synchronous, left_cells, right_cells, reset_cells, headroom, inst_ptr[:b + 1],
+                       inst_cell[:n], mask, motor[:, :b], overflow)
+            for blk in range(n_lane_blocks(b)):
+                if overflow[blk, 0] >= 0:
+                    fault[0] = p
+                    fault[1] = overflow[blk, 1]
+                    fault[2] = lo + overflow[blk, 2]
+                    return p
+            for k in range(b):
+                if tk[k]:
+                    ml[k] = motor[0, k, 0]
+                    mr[k] = motor[0, k, 1]
         elif n_act > 0:
             n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], inst_ptr[:n_act + 1], inst_cell)
             tick_lanes(accT, lanes[:n_act], threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,

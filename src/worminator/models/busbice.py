@@ -486,17 +486,19 @@ def sums_fit_int16(in_ptr, in_w):
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def tick_lanes(accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous,
                left, right, reset_cells, headroom, inst_ptr, inst_cell, active, motor, overflow):
-    """One tick of the instances ``lanes`` (columns of accT (N, B)), lane k firing the
+    """One tick of the instances ``lanes`` (columns of accT (N, B); empty: all B, in
+    place, where ``active`` masks the idle ones), lane k firing the
     electrode cells inst_cell[inst_ptr[k]:inst_ptr[k+1]]; the closed loop's brain tick.
 
     in_w, out_w: already in the sum dtype (int16 where :func:`sums_fit_int16`, else the
-    state's). active: (1, n) all True; motor: (1, n, 2) out; overflow: (blocks, 3) out, as
-    for ``_run_busbice_lanes_range`` (instance = position in ``lanes``).
+    state's). active: (1, n) bool, the lanes that tick; motor: (1, n, 2) out; overflow:
+    (blocks, 3) out, as for ``_run_busbice_lanes_range`` (instance = position in ``lanes``).
     """
     z1 = np.zeros(2, np.int64)
     e = np.zeros(0, np.int64)
     ev = np.zeros(0, accT.dtype)
-    _lanes_blocks(0, n_lane_blocks(lanes.shape[0]), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
+    n = lanes.shape[0] if lanes.shape[0] else accT.shape[1]
+    _lanes_blocks(0, n_lane_blocks(n), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
                   out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, z1, e, inst_ptr, inst_cell,
                   z1, e, ev, e, ev, headroom, e, np.zeros((0, 0, 0), accT.dtype), np.zeros((0, 0, 0), np.bool_), motor,
                   overflow)
