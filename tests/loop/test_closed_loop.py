@@ -163,3 +163,21 @@ def test_compiled_run_on_a_perturbed_network_and_after_a_stimulation():
         runs.append((loop.run(), loop.sim.state))
     assert runs[0][0].equals(runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
+
+
+def test_compiled_run_reports_a_brain_overflow_as_stepping_does():
+    from worminator.connectome import load
+    from worminator.engine import compile_network
+    from worminator.errors import SimulationError
+    from worminator.models.busbice import BusbiceModel
+
+    # int32 accumulators and huge weights: the guard stops the run 12 ticks in
+    net = compile_network(load(), BusbiceModel(dtype=np.int32)).scale_edges(3_000_000)
+    messages = []
+    for compiled in (True, False):
+        loop = ClosedLoop(LoopConfig(n_robots=100, duration_s=60.0), network=net)
+        loop.compiled_run = compiled
+        with pytest.raises(SimulationError, match="AIAR in instance 0 left the safe int32 range 12 ticks in") as err:
+            loop.run()
+        messages.append(str(err.value))
+    assert messages[0] == messages[1]
