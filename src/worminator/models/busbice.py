@@ -625,6 +625,16 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                         accT[i, b0 + l] = padded[i, l]
 
 
+@nb.njit(cache=True, inline="always")
+def _add_once(s, marked, cells, n):
+    """Append cell s to cells[:n] unless it is marked (then mark it); the new length."""
+    if marked[s]:
+        return n
+    marked[s] = True
+    cells[n] = s
+    return n + 1
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                  out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
@@ -669,10 +679,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
         n_union = 0
         for k in range(shared_ptr[t], shared_ptr[t + 1]):
             s = shared_cell[k]
-            if not marked[s]:
-                marked[s] = True
-                union[n_union] = s
-                n_union += 1
+            n_union = _add_once(s, marked, union, n_union)
             electrode[s] = act
         if use_inst:
             for l in range(n_lanes):
@@ -681,10 +688,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                 q = t * n_inst + b0 + l
                 for k in range(inst_ptr[q], inst_ptr[q + 1]):
                     s = inst_cell[k]
-                    if not marked[s]:
-                        marked[s] = True
-                        union[n_union] = s
-                        n_union += 1
+                    n_union = _add_once(s, marked, union, n_union)
                     electrode[s] |= one << l
         for u in range(n_union):
             s = union[u]
