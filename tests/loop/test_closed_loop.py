@@ -181,3 +181,50 @@ def test_compiled_run_reports_a_brain_overflow_as_stepping_does():
             loop.run()
         messages.append(str(err.value))
     assert messages[0] == messages[1]
+
+
+def test_compiled_and_stepped_runs_agree_through_resets_ablations_and_stimulation():
+    def scenario(compiled):
+        loop = ClosedLoop(LoopConfig(n_robots=130, seed=4, physics_dt_s=0.1))
+        loop.compiled_run = compiled
+        out = [loop.run(6.0)]
+        loop.reset(seed=9)
+        out.append(loop.run(5.0))
+        loop.set_ablation("table1-gaba", True)
+        out.append(loop.run(5.0))
+        loop.stimulate("AVAL", instances=[3, 100])
+        out.append(loop.run(5.0))
+        loop.set_ablation("table1-gaba", False)
+        loop.step()
+        out.append(loop.run(4.0))
+        loop.want_fired = True  # the fired mask is kept up to date: step by step
+        for _ in range(20):  # up to a period in which brains tick
+            out.append(loop.run(0.2))
+            if out[-1].ticked[-1].any():
+                break
+        return loop, out
+
+    (a, runs_a), (b, runs_b) = scenario(True), scenario(False)
+    assert all(x.equals(y) for x, y in zip(runs_a, runs_b, strict=True))
+    np.testing.assert_array_equal(a.sim.state, b.sim.state)
+    np.testing.assert_array_equal(a.fired, b.fired)
+    assert a.fired.any()
+
+
+def test_an_idle_brain_near_overflow_does_not_stop_a_run():
+    """A robot busy with its motor program does not tick, so its accumulators cannot
+    overflow this period, whichever kernel ticks the others (masked lanes included)."""
+    loops = [ClosedLoop(LoopConfig(n_robots=100, seed=1)) for _ in range(2)]
+    loops[1].compiled_run = False
+    for _ in range(2000):  # to a period where 36-49 of the 100 brains tick (masked lanes)
+        if 36 <= np.count_nonzero(~loops[0].world.busy) <= 49:
+            break
+        for loop in loops:
+            loop.step()
+    idle = np.flatnonzero(loops[0].world.busy)[0]
+    for loop in loops:
+        s = loop.sim.state
+        s[idle, 0] = np.iinfo(s.dtype).max - 1
+        loop.sim.state = s
+    a, b = (loop.run(0.2) for loop in loops)
+    assert a.equals(b) and not a.ticked[0, idle]

@@ -153,7 +153,6 @@ class World:
         if seed is not None:
             self.seed = seed
         self.streams = make_streams(self.seed, n)
-        self._whole = None  # the kernels' argument tuples over all robots (streams was rebound)
         self.time_s = 0.0
 
     def set_pose(self, x_m, y_m, heading_rad, mask=None) -> None:
@@ -195,9 +194,7 @@ class World:
         order, then the default), -1 for robots not in ``mask``. Range noise comes from each
         robot's stream (none is drawn for robots beyond ``cull_m`` of every wall)."""
         m = self._all if mask is None else _mask(mask, self.n_robots)
-        if self._whole is None:
-            self._whole = (self.sense_state(), self.act_state())
-        sense_kernel(m, self._beam_buf, *self._whole[0])
+        sense_kernel(m, self._beam_buf, *self.sense_state())
         return self.outcome
 
     def act(self, left=None, right=None, ticked=None, dt_s: float | None = None, pause=None) -> None:
@@ -228,15 +225,14 @@ class World:
         else:
             pz = _mask(pause, n)
             from_outcome = False
-        if self._whole is None:
-            self._whole = (self.sense_state(), self.act_state())
-        act_kernel(lf, rt, tk, pz, from_outcome, dt, *self._whole[1])
+        act_kernel(lf, rt, tk, pz, from_outcome, dt, *self.act_state())
         self.time_s += dt
 
     # -- the kernels' arguments, for callers that run them in compiled loops ----------------
     def sense_state(self, lo: int = 0, hi: int | None = None) -> tuple:
         """The arguments of :func:`sense_kernel` after ``(mask, beam_buffer)`` for robots
-        lo..hi-1: views of this world's arrays (the kernel updates ``outcome`` in them)."""
+        lo..hi-1: views of this world's arrays (the kernel updates ``outcome`` in them) and
+        its current settings; build it again after changing a setting."""
         r = slice(lo, hi)
         c = self._compiled
         sc = self.scanner
@@ -249,7 +245,8 @@ class World:
 
     def act_state(self, lo: int = 0, hi: int | None = None) -> tuple:
         """The arguments of :func:`act_kernel` after ``(left, right, ticked, pause,
-        pause_from_outcome, dt)`` for robots lo..hi-1: views of this world's arrays."""
+        pause_from_outcome, dt)`` for robots lo..hi-1: views of this world's arrays and its
+        current settings (see :meth:`sense_state`)."""
         r = slice(lo, hi)
         e = self.motor
         return (e.kind, e.params, float(self.robot.linear_noise_fraction), float(self.robot.angular_noise_fraction),

@@ -84,6 +84,7 @@ class Simulation:
     def _set_network(self, network: Network) -> None:
         self.network = network
         self._scratch = None
+        self._plan = None
         model = network.single_model
         self._fused_busbice = (
             self._allow_fused and isinstance(model, BusbiceModel) and network.integer_weights()
@@ -300,15 +301,24 @@ class Simulation:
         (:func:`~worminator.models.busbice.tick_lanes`); weight is the CSR int64 weights
         of the per-instance kernel. Valid until the next reset or set_network.
         """
-        if not self._fused_busbice or self.stimuli or not self.lane_kernel:
+        if not self.has_busbice_plan:
             return None
-        pop = self.network.populations[0]
         acc = self._state[0]["acc"]
-        in_ptr, in_pre, in_w, in_split, out_w = self._csc
-        dt = np.int16 if sums_fit_int16(in_ptr, in_w) else acc.dtype
-        return (acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w.astype(dt), in_split,
-                self.network.indptr, self.network.post, out_w.astype(dt), pop.model.order == "synchronous",
-                self._left, self._right, self._reset_cells, int(np.iinfo(acc.dtype).max) - self._max_in, self._w_int)
+        if self._plan is None or self._plan[0] is not acc:
+            pop = self.network.populations[0]
+            in_ptr, in_pre, in_w, in_split, out_w = self._csc
+            dt = np.int16 if sums_fit_int16(in_ptr, in_w) else acc.dtype
+            plan = (acc.T, pop.params["threshold"], pop.params["can_fire"], in_ptr, in_pre, in_w.astype(dt), in_split,
+                    self.network.indptr, self.network.post, out_w.astype(dt), pop.model.order == "synchronous",
+                    self._left, self._right, self._reset_cells, int(np.iinfo(acc.dtype).max) - self._max_in,
+                    self._w_int)
+            self._plan = (acc, plan)  # valid for this network (set_network clears it) and state array
+        return self._plan[1]
+
+    @property
+    def has_busbice_plan(self) -> bool:
+        """Whether :meth:`busbice_plan` gives a plan (cheap)."""
+        return bool(self._fused_busbice and not self.stimuli and self.lane_kernel)
 
     def raise_overflow(self, overflow, tick_offset: int = 0) -> None:
         """SimulationError for the first detected overflow in ``overflow`` (rows of tick,

@@ -44,7 +44,7 @@ from worminator.models.busbice import _run_busbice_range, n_lane_blocks, tick_la
 
 #: fewer ticking brains than this in a slice: the per-instance kernel (a lane block costs
 #: the same for 1 brain as for 64).
-ROWS_MAX = 8
+PER_INSTANCE_MAX = 8
 
 #: at least this fraction of a slice's brains ticking: the lane kernel runs on the slice's
 #: state in place with the idle lanes masked (about 19 us per block of 64 robots here),
@@ -98,11 +98,12 @@ def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_si
         np.zeros(b),  # 5 zeros (sub-steps)
         np.zeros(b, np.int64),  # 6 lanes: absolute robot index of each ticking brain
         np.zeros(b, np.int64),  # 7 their electrode set
-        np.zeros(max(b, B) + 1, np.int64),  # 8 electrode CSR pointers (per lane, or per robot)
+        # the per-instance kernel indexes these by absolute robot index (B >= b rows)
+        np.zeros(B + 1, np.int64),  # 8 electrode CSR pointers (per lane, or per robot)
         np.zeros(b * max(max_set, 1), np.int64),  # 9 electrode CSR cells
-        np.ones((1, max(b, B)), np.bool_),  # 10 active (all True)
-        np.zeros((1, max(b, B), 2), np.int64),  # 11 motor sums out
-        np.zeros((max(n_lane_blocks(b), B), 3), np.int64),  # 12 overflow out
+        np.ones((1, B), np.bool_),  # 10 active (all True)
+        np.zeros((1, B, 2), np.int64),  # 11 motor sums out
+        np.zeros((B, 3), np.int64),  # 12 overflow out (B >= the slice's lane blocks)
         np.zeros(b, np.int64),  # 13 left sums (int64, as recorded)
         np.zeros(b, np.int64),  # 14 right
         np.zeros((1, b), np.bool_),  # 15 ticked, as the lane kernel's active mask
@@ -152,7 +153,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 lanes[n_act] = lo + k
                 choice[n_act] = outcome[k]
                 n_act += 1
-        if 0 < n_act < ROWS_MAX:
+        if 0 < n_act < PER_INSTANCE_MAX:
             for q in range(n_act):
                 r = lanes[q]
                 c = choice[q]

@@ -244,7 +244,11 @@ class ClosedLoop:
         return out
 
     def run(self, duration_s: float | None = None, progress: bool = False) -> Trajectories:
-        """Step for ``duration_s`` (default: the config's) and return the trajectories."""
+        """Step for ``duration_s`` (default: the config's) and return the trajectories.
+
+        A SimulationError (a brain's accumulator about to overflow) stops the run and
+        leaves the loop in an undefined state: reset() it.
+        """
         duration = self.config.duration_s if duration_s is None else float(duration_s)
         n_ticks = int(math.floor(duration / self.brain_dt_s + 1e-9))
         traj = Trajectories.allocate(n_ticks, self.n_robots, config=self.describe(), versions=versions())
@@ -257,7 +261,7 @@ class ClosedLoop:
 
             bar = tqdm(total=n_ticks, unit="tick", desc=f"{self.n_robots} robot(s)", leave=False)
         t = 0
-        compiled = self.compiled_run and states is None and self.sim.busbice_plan() is not None
+        compiled = self.compiled_run and states is None and not self.want_fired and self.sim.has_busbice_plan
         while t < n_ticks:
             if compiled and self._pending is None:
                 n = min(CHUNK_PERIODS, n_ticks - t)

@@ -336,7 +336,8 @@ def _pull(builder, start, fired_a, pre_a, w_a, lo, hi):
 @intrinsic
 def _lanes_threshold(typingctx, a, fired, active, i, threshold, can_fire, headroom):
     """fired[i] = bits of the active lanes with |a[i]| > threshold (none unless can_fire).
-    Returns 1 if some lane has |a[i]| > headroom (compared unsigned: |min| counts), else 0."""
+    Returns 1 if some active lane has |a[i]| > headroom (compared unsigned: |min| counts),
+    else 0 (an idle lane does not tick, so it cannot overflow)."""
     sig = types.int64(a, fired, active, i, threshold, can_fire, headroom)
 
     def codegen(context, builder, sig, args):
@@ -350,7 +351,8 @@ def _lanes_threshold(typingctx, a, fired, active, i, threshold, can_fire, headro
         fl = builder.and_(builder.icmp_signed(">", av, _splat(builder, thr, sv)), _bits(builder, args[2]))
         fl = builder.and_(fl, _splat(builder, args[5], _MASK))
         builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [args[3]]))
-        bad = builder.bitcast(builder.icmp_unsigned(">", av, _splat(builder, hr, sv)), _I64)
+        bad = builder.and_(builder.icmp_unsigned(">", av, _splat(builder, hr, sv)), _bits(builder, args[2]))
+        bad = builder.bitcast(bad, _I64)
         return builder.zext(builder.icmp_unsigned("!=", bad, ir.Constant(_I64, 0)), _I64)
 
     return sig, codegen
@@ -669,7 +671,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
             for i in range(n_cells):
                 for l in range(n_lanes):
                     v = a[i, l]
-                    if (v if v >= 0 else -v) > headroom and overflow[blk, 0] < 0:
+                    if (act >> l) & 1 and (v if v >= 0 else -v) > headroom and overflow[blk, 0] < 0:
                         overflow[blk, 0] = t
                         overflow[blk, 1] = i
                         overflow[blk, 2] = b0 + l
