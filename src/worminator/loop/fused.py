@@ -86,6 +86,15 @@ def classify_programs(prog, out):
         out[i] = program_action(prog, i)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _first_fault(overflow, n_rows):
+    """The first of overflow's rows 0..n_rows-1 that reports an overflow, or -1."""
+    for r in range(n_rows):
+        if overflow[r, 0] >= 0:
+            return r
+    return -1
+
+
 def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
     """One thread's work arrays for :func:`run_periods` over a slice of n_slice robots."""
     b, B = n_slice, n_robots_total
@@ -156,21 +165,13 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
         if 0 < n_act < PER_INSTANCE_MAX:
             for q in range(n_act):
                 r = lanes[q]
-                c = choice[q]
-                n = 0
-                if c >= 0:
-                    for j in range(fire_ptr[c], fire_ptr[c + 1]):
-                        inst_cell[n] = fire_cells[j]
-                        n += 1
-                inst_ptr[r] = 0
-                inst_ptr[r + 1] = n
+                # robot r's electrode set at inst_ptr[r:r+2], the entries its kernel reads
+                n = chosen_sets_csr(fire_ptr, fire_cells, choice[q:q + 1], inst_ptr[r:r + 2], inst_cell)
                 _run_busbice_range(r, r + 1, acc, threshold, can_fire, out_ptr, out_post, weight, synchronous,
                                    left_cells, right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell[:n], z1, e,
                                    ev, e, ev, headroom, e, e3, e3b, motor, overflow)
                 if overflow[r, 0] >= 0:
-                    fault[0] = p
-                    fault[1] = overflow[r, 1]
-                    fault[2] = r
+                    fault[0], fault[1], fault[2] = p, overflow[r, 1], r
                     return p
                 ml[r - lo] = motor[0, r, 0]
                 mr[r - lo] = motor[0, r, 1]
@@ -181,12 +182,10 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             tick_lanes(accT[:, lo:lo + b], e, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                        out_w, synchronous, left_cells, right_cells, reset_cells, headroom, inst_ptr[:b + 1],
                        inst_cell[:n], mask, motor[:, :b], overflow)
-            for blk in range(n_lane_blocks(b)):
-                if overflow[blk, 0] >= 0:
-                    fault[0] = p
-                    fault[1] = overflow[blk, 1]
-                    fault[2] = lo + overflow[blk, 2]
-                    return p
+            f = _first_fault(overflow, n_lane_blocks(b))
+            if f >= 0:
+                fault[0], fault[1], fault[2] = p, overflow[f, 1], lo + overflow[f, 2]
+                return p
             for k in range(b):
                 if tk[k]:
                     ml[k] = motor[0, k, 0]
@@ -196,12 +195,10 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             tick_lanes(accT, lanes[:n_act], threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                        out_w, synchronous, left_cells, right_cells, reset_cells, headroom, inst_ptr[:n_act + 1],
                        inst_cell[:n], active[:, :n_act], motor[:, :n_act], overflow)
-            for blk in range(n_lane_blocks(n_act)):
-                if overflow[blk, 0] >= 0:
-                    fault[0] = p
-                    fault[1] = overflow[blk, 1]
-                    fault[2] = lanes[overflow[blk, 2]]
-                    return p
+            f = _first_fault(overflow, n_lane_blocks(n_act))
+            if f >= 0:
+                fault[0], fault[1], fault[2] = p, overflow[f, 1], lanes[overflow[f, 2]]
+                return p
             for q in range(n_act):
                 k = lanes[q] - lo
                 ml[k] = motor[0, q, 0]

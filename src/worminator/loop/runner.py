@@ -336,7 +336,7 @@ class ClosedLoop:
         self.motor_right = traj.motor_right[last].copy()
         self.n_ticks += n
         self.sim.tick += n
-        for _ in range(n * self._substeps):
+        for _ in range(n * self._substeps):  # one addition per act(), as step() adds: the same float
             w.time_s += self.physics_dt_s
 
     def describe(self) -> dict:

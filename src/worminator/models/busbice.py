@@ -291,6 +291,13 @@ _MASK = ir.VectorType(_I1, LANE_BLOCK)
 
 
 @nb.njit(cache=True, inline="always")
+def n_lane_instances(accT, lanes):
+    """How many instances a lane-kernel call runs: the mapped ``lanes``, or (none given)
+    every column of accT (N, B)."""
+    return lanes.shape[0] if lanes.shape[0] else accT.shape[1]
+
+
+@nb.njit(cache=True, inline="always")
 def n_lane_blocks(n_instances):
     """Blocks of LANE_BLOCK instances covering ``n_instances``."""
     return (n_instances + LANE_BLOCK - 1) // LANE_BLOCK
@@ -499,11 +506,10 @@ def tick_lanes(accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
     z1 = np.zeros(2, np.int64)
     e = np.zeros(0, np.int64)
     ev = np.zeros(0, accT.dtype)
-    n = lanes.shape[0] if lanes.shape[0] else accT.shape[1]
-    _lanes_blocks(0, n_lane_blocks(n), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
-                  out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, z1, e, inst_ptr, inst_cell,
-                  z1, e, ev, e, ev, headroom, e, np.zeros((0, 0, 0), accT.dtype), np.zeros((0, 0, 0), np.bool_), motor,
-                  overflow)
+    _lanes_blocks(0, n_lane_blocks(n_lane_instances(accT, lanes)), accT, lanes, threshold, can_fire, in_ptr, in_pre,
+                  in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, z1, e,
+                  inst_ptr, inst_cell, z1, e, ev, e, ev, headroom, e, np.zeros((0, 0, 0), accT.dtype),
+                  np.zeros((0, 0, 0), np.bool_), motor, overflow)
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
@@ -570,7 +576,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                   rec_fired, motor, overflow):
     n_cells = accT.shape[0]
     mapped = lanes.shape[0] > 0
-    n_inst = lanes.shape[0] if mapped else accT.shape[1]
+    n_inst = n_lane_instances(accT, lanes)
     # thresholds and headroom clipped into the state's range (same comparisons on |a|)
     top = np.iinfo(accT.dtype).max
     thr = np.empty(n_cells, dtype=accT.dtype)
@@ -592,6 +598,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
     # strided rows, 8 B x n_inst apart, would collide in the cache's sets).
     in_place = active.shape[0] == 1 and not mapped
     padded = np.zeros((n_cells if n_inst % LANE_BLOCK or not in_place else 0, LANE_BLOCK), dtype=accT.dtype)
+    cols = np.zeros(LANE_BLOCK, dtype=np.int64)
     for blk in range(blk_lo, blk_hi):
         b0 = blk * LANE_BLOCK
         n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
@@ -603,28 +610,21 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired,
                          electrode, stim, totals, marked, union)
         else:
-            # padding lanes (of a last, partial block) stay inactive and zero
-            if mapped:
-                for i in range(n_cells):
-                    for l in range(LANE_BLOCK):
-                        padded[i, l] = accT[i, lanes[b0 + l]] if l < n_lanes else 0
-            else:
-                for i in range(n_cells):
-                    for l in range(LANE_BLOCK):
-                        padded[i, l] = accT[i, b0 + l] if l < n_lanes else 0
+            # the block's state columns; padding lanes (of a last, partial block) stay
+            # inactive and zero
+            for l in range(n_lanes):
+                cols[l] = lanes[b0 + l] if mapped else b0 + l
+            for i in range(n_cells):
+                for l in range(LANE_BLOCK):
+                    padded[i, l] = accT[i, cols[l]] if l < n_lanes else 0
             _block_ticks(padded, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split,
                          out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr,
                          shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                          clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode,
                          stim, totals, marked, union)
-            if mapped:
-                for i in range(n_cells):
-                    for l in range(n_lanes):
-                        accT[i, lanes[b0 + l]] = padded[i, l]
-            else:
-                for i in range(n_cells):
-                    for l in range(n_lanes):
-                        accT[i, b0 + l] = padded[i, l]
+            for i in range(n_cells):
+                for l in range(n_lanes):
+                    accT[i, cols[l]] = padded[i, l]
 
 
 @nb.njit(cache=True, inline="always")
@@ -752,7 +752,7 @@ def run_busbice_lanes(accT, lanes, *args):
     numba cannot cache a parallel function that calls this kernel ("dynamic globals"), and
     recompiling it costs 10-20 s in every new process.
     """
-    n = int(n_lane_blocks(lanes.shape[0] if lanes.shape[0] else accT.shape[1]))
+    n = int(n_lane_blocks(n_lane_instances(accT, lanes)))
     k = min(n, nb.get_num_threads())
     if k <= 1:
         _run_busbice_lanes_range(0, n, accT, lanes, *args)
@@ -771,5 +771,4 @@ def run_busbice_lanes(accT, lanes, *args):
 @nb.njit(cache=True)
 def run_busbice_lanes_serial(accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
     """Lane-parallel busbice over blocks of LANE_BLOCK instances. On the calling thread (no thread start-up cost: small batches, one tick)."""
-    n = lanes.shape[0] if lanes.shape[0] else accT.shape[1]
-    _run_busbice_lanes_range(0, n_lane_blocks(n), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+    _run_busbice_lanes_range(0, n_lane_blocks(n_lane_instances(accT, lanes)), accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
