@@ -117,7 +117,12 @@ def _paper(args) -> int:
 def _run(args) -> int:
     from worminator.experiments.spec import load_spec
 
-    return _execute(_adjusted(load_spec(args.spec), args), args, f"worminator experiment run {args.spec}")
+    spec = load_spec(args.spec)
+    if spec.variants:  # every reading it lists, not its conditions once (cli.variants_cmd)
+        from worminator.cli import variants_cmd
+
+        return variants_cmd.run_from_experiment(args)
+    return _execute(_adjusted(spec, args), args, f"worminator experiment run {args.spec}")
 
 
 def _execute(spec, args, command: str) -> int:

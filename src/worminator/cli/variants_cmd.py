@@ -6,6 +6,9 @@
 
 Registered under ``worminator experiment`` by cli.experiment_cmd; the work is
 worminator.experiments.variants (runs) and fidelity_report (report.md, variants.json, figure).
+``worminator experiment run SPEC`` hands a spec with a ``[variants]`` table to
+:func:`run_from_experiment` (every variant, as here): running its conditions once, on the
+spec's own network and body, would silently drop the readings the spec lists.
 """
 
 from __future__ import annotations
@@ -43,6 +46,33 @@ def add_options(q: argparse.ArgumentParser) -> None:
     q.add_argument("--spec", default="paper-variants", metavar="SPEC",
                    help="another spec with [variants] (file or preset name; default: paper-variants)")
     q.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+#: ``experiment run`` flags a [variants] spec cannot take: (flag, attribute, why)
+_RUN_ONLY_FLAGS = (
+    ("--resume", "resume", "its runs are not stored as files, so there is nothing to resume"),
+    ("--address", "address", "it runs on local worker processes (--workers N), not on a Ray cluster"),
+    ("--source", "source", "the network is one of its variant axes"),
+    ("--model", "model", "the network is one of its variant axes"),
+    ("--seeds", "seeds", "each variant runs one seed; Figure 3's draws are its replicates"),
+    ("--seed", "seed", "its seeds are fixed in the spec, before any run"),
+    ("--physics", "physics", "its body is fixed per variant in the spec"),
+)
+
+
+def run_from_experiment(args) -> int:
+    """``worminator experiment run SPEC`` for a spec with ``[variants]``: every variant, its
+    populations and one report, as ``worminator experiment paper-variants --spec SPEC``.
+    A flag of ``experiment run`` that has no meaning here is a ConfigError naming it."""
+    for flag, attr, why in _RUN_ONLY_FLAGS:
+        v = getattr(args, attr, None)
+        if v is not None and v is not False:
+            raise ConfigError(f"{flag}: {args.spec} has a [variants] table ({why}); run it without {flag}, or "
+                              f"pick variants with: worminator experiment paper-variants --spec {args.spec} "
+                              f"--only AXIS=OPTION --out DIR")
+    ns = argparse.Namespace(out=args.out, only=None, workers=args.workers, robots=args.robots,
+                            duration=args.duration, draws=None, spec=args.spec, no_progress=args.no_progress)
+    return main(ns)
 
 
 def main(args) -> int:
