@@ -59,6 +59,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from worminator.body import motor_steer  # noqa: F401  (registers motor map kind 'steer' for task specs)
 from worminator.body.config import Table, parse_toml, read_toml
 from worminator.errors import ConfigError
 
