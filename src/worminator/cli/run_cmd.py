@@ -31,10 +31,11 @@ def register(sub) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default runs/latest; with --replay --nwb: the replayed file's folder)")
     p.add_argument("--model", default="busbice", help="neuron model (default busbice)")
-    p.add_argument("--population", action="append", default=[], metavar="MODEL:CELLS",
-                   help="run CELLS (names, globs, groups) with MODEL instead of --model; repeatable, first match "
-                        "wins; e.g. --model lif --population hh:'ALM*,AVM,PLM*,AVA*,AVD*,AVB*,PVC*' "
-                        "(docs/models.md 'Mixed fidelity')")
+    p.add_argument("--population", action="append", default=[], metavar="MODEL:CELLS[@dt=STEP]",
+                   help="run CELLS (names, globs, groups) with MODEL instead of --model, at its own time step "
+                        "STEP if given (s, ms or us; a multiple of the finest); repeatable, first match wins; e.g. "
+                        "--model lif --population hh:'ALM*,AVM,PLM*,AVA*,AVD*,AVB*,PVC*'@dt=0.025ms "
+                        "(docs/models.md 'Mixed fidelity', 'Time')")
     p.add_argument("--robot", default="turtlebot3_burger", help="robot profile name or TOML file")
     p.add_argument("--world", "--arena", dest="arena", default="paper", metavar="NAME|FILE.toml",
                    help="world: a name from `worminator worlds` or a TOML file (default: paper, the 9.5 m ring; "
@@ -109,7 +110,7 @@ def run(args) -> int:
     require_loop_memory("--robots", args.robots, connectome.n_cells, int(args.duration / period_s))
     for model, cells in populations:
         try:
-            connectome.select(cells)
+            connectome.select(_split_dt(cells)[0])
         except SelectionError as exc:
             raise SelectionError(f"--population {model}:{cells}: {exc}") from None
     writable_folder("--out", args.out)  # before the run, not after it
@@ -129,6 +130,14 @@ def run(args) -> int:
     return _write_outputs(args.out, traj, loop, wall, nwb=args.nwb, ablated=args.ablate)
 
 
+def _split_dt(cells: str, where: str = "--population") -> tuple[str, float | None]:
+    """(cells, own step or None) of a --population value's CELLS[@dt=STEP] (lazy: the engine's
+    package imports numba)."""
+    from worminator.engine.population_time import split_selection_dt as split
+
+    return split(cells, where)
+
+
 def parse_populations(values: list[str]) -> tuple[tuple[str, str], ...]:
     """``--population MODEL:CELLS`` values -> ((model, cells), ...); ConfigError naming the
     flag and the value for a missing part or an unknown model."""
@@ -139,7 +148,8 @@ def parse_populations(values: list[str]) -> tuple[tuple[str, str], ...]:
         model, sep, cells = value.partition(":")
         model, cells = model.strip(), cells.strip()
         if not sep or not model or not cells:
-            raise ConfigError(f"--population {value!r}: expected MODEL:CELLS, e.g. hh:'AVA*,AVB*'")
+            raise ConfigError(f"--population {value!r}: expected MODEL:CELLS[@dt=STEP], e.g. hh:'AVA*,AVB*'@dt=0.01ms")
+        _split_dt(cells, f"--population {model}:")  # a bad @dt= is told here, naming the flag
         if model != "busbice":
             try:
                 get_model(model)

@@ -27,6 +27,7 @@ import numpy as np
 
 from worminator.connectome.readouts import choose_readout, readout_cells
 from worminator.connectome.types import SYNAPSE_CLASSES, Connectome
+from worminator.engine.population_time import fmt_dt, split_selection_dt, whole_ticks
 from worminator.errors import ConfigError
 from worminator.models.base import NeuronModel, get_model
 from worminator.models.busbice import BusbiceModel
@@ -35,11 +36,20 @@ from worminator.models.contract import ContractModel, spec_of
 
 @dataclass(frozen=True)
 class Population:
-    """Cells (global indices, sorted) that run one model with per-cell ``params``."""
+    """Cells (global indices, sorted) that run one model with per-cell ``params``.
+
+    dt_s: the population's own time step (s); ``every``: engine ticks per step of it (the
+    network ticks at the finest population's step; docs/models.md "Time"). A population
+    with ``every`` k steps on every k-th engine tick and then receives what was delivered
+    to it over its k ticks. busbice, without a time constant, steps every tick unless given
+    its own step.
+    """
 
     model: NeuronModel
     cells: np.ndarray  # (n_pop,) int64
     params: dict[str, np.ndarray]
+    dt_s: float | None = None
+    every: int = 1
 
 
 @dataclass(frozen=True)
@@ -148,17 +158,43 @@ class Network:
 
         1 for a network of discrete-time populations only (busbice ticks once per period,
         by its definition); otherwise round(period_s / dt_s), and ConfigError when the
-        period is not a whole number of steps. The engine has one clock: in a mixed network
-        every population, busbice included, ticks at ``dt_s``.
+        period is not a whole number of the engine's ticks or of some population's steps
+        (each population steps every ``Population.every`` ticks: docs/models.md "Time").
         """
         if not self.continuous_time:
             return 1
-        ratio = float(period_s) / self.dt_s
-        steps = round(ratio)
-        if steps < 1 or abs(ratio - steps) > 1e-9 * steps:
+        steps = whole_ticks(float(period_s), self.dt_s)
+        if steps is None:
             raise ConfigError(f"a period of {period_s:g} s is not a whole number of the network's {self.dt_s:g} s "
-                              f"steps ({ratio:.6g} steps)")
+                              f"steps ({float(period_s) / self.dt_s:.6g} steps)")
+        for pop in self.populations:
+            if steps % pop.every:
+                raise ConfigError(
+                    f"a period of {period_s:g} s is not a whole number of the {pop.model.name} population's "
+                    f"{fmt_dt(pop.dt_s or self.dt_s)} steps ({steps / pop.every:.6g} steps; its cells "
+                    f"{self.cells[int(pop.cells[0])]}...): give it a step that divides the period")
         return int(steps)
+
+    def population_steps_per_period(self, period_s: float) -> tuple[int, ...]:
+        """Each population's own steps in one period (its ``dt_s`` x these = the period)."""
+        steps = self.steps_per_period(period_s)
+        if not self.continuous_time:
+            return tuple(1 for _ in self.populations)
+        return tuple(steps // p.every for p in self.populations)
+
+    def brain_time(self, period_s: float) -> dict:
+        """The brain's time in one closed-loop period as the run records it:
+        ``shared_clock`` (every population steps at the engine's tick), ``engine_dt_s`` and
+        per population ``model``, ``cells``, ``brain_dt_s`` (its own step) and
+        ``steps_per_period`` (brain_dt_s x steps_per_period = period_s; busbice alone: one
+        tick of the whole period)."""
+        per = self.population_steps_per_period(period_s)
+        continuous = self.continuous_time
+        pops = [{"model": p.model.name, "cells": int(p.cells.size),
+                 "brain_dt_s": (p.dt_s or self.dt_s) if continuous else float(period_s), "steps_per_period": k}
+                for p, k in zip(self.populations, per, strict=True)]
+        return {"shared_clock": all(p.every == 1 for p in self.populations),
+                "engine_dt_s": self.dt_s if continuous else float(period_s), "populations": pops}
 
     # -- perturbations --------------------------------------------------------------------
     def remove_cells(self, spec) -> Network:
@@ -254,7 +290,7 @@ def compile_network(
     connectome: Connectome,
     model: str | NeuronModel = "busbice",
     *,
-    populations: Sequence[tuple[str | NeuronModel, Any]] | None = None,
+    populations: Sequence[tuple] | None = None,
     params: Mapping[str, Mapping[str, Any]] | None = None,
     order: str = "file",
     readout: str | tuple[Sequence[str], Sequence[str]] | None = "published",
@@ -267,51 +303,68 @@ def compile_network(
     model: the model of every cell not claimed by ``populations``.
     populations: [(model, selection), ...]: cells matching each selection (first match wins)
         run that model; e.g. ``[("lif", "AVA*,AVB*")]`` with ``model="busbice"`` mixes both.
+        A population's own time step: ``(model, selection, dt_s)`` or a selection ending in
+        ``@dt=0.01ms``; the others step at ``dt_s`` (docs/models.md "Time").
     params: per model name, parameter overrides (scalars or per-population arrays).
     order: busbice update order, "file" (the original's sweep) or "synchronous".
     readout: a named readout (``auto``, ``published`` / ``corrected`` Busbice muscle lists,
         ``muscles``, ``motor-neurons``: :mod:`worminator.connectome.readouts`), (left names,
         right names), or None. Cells of a named readout absent from the connectome are left
         out (``readout=None`` when none is present, or ``auto`` finds no readout).
-    dt_s: duration of one tick (lif integrates over it; recordings use it for time).
+    dt_s: the step of every population without its own (lif and contract models integrate
+        over it; None: as given in ``params``, else the finest ``default_dt_s`` of their models,
+        else 1 ms). The network's ``dt_s``, its engine tick (recordings' time), is the finest
+        population step.
     synapse_classes: which edge classes to keep (default both chemical and electrical).
     gap_junctions: electrical edges as gap-junction currents (module docstring); None: when
         every population's model has them (``ModelSpec.gap``), else summed as published.
     """
     c = connectome
     params = {k: dict(v) for k, v in (params or {}).items()}
+    entries = [_population_entry(e) for e in populations or []] + [(model, None, None)]
     if dt_s is None:
-        # one clock: a dt_s given among a model's parameters (lif's, a contract model's) sets it
+        # the step of populations without their own: a dt_s given among a model's parameters
+        # (lif's, a contract model's) sets it
         given = [v["dt_s"] for k, v in params.items() if "dt_s" in v and (k == "lif" or _is_contract(k))]
-        # else the finest tick a contract model declares (hh: 0.025 ms), else 1 ms
-        declared = [s.default_dt_s for m in [model, *(m for m, _ in populations or [])]
-                    if (s := spec_of(_model_instance(m, order))) is not None and s.default_dt_s]
+        # else the finest step a contract model declares (hh: 0.025 ms) among them, else 1 ms
+        declared = [s.default_dt_s for m, _, own in entries
+                    if own is None and (s := spec_of(_model_instance(m, order))) is not None and s.default_dt_s]
         fallback = min(declared) if declared else 1e-3
         dt_s = float(params.get("lif", {}).get("dt_s", given[0] if given else fallback))
     if dt_s <= 0:
         raise ConfigError(f"dt_s must be positive, got {dt_s}")
-    if "lif" in params:
-        params["lif"]["dt_s"] = dt_s
 
     owner = np.full(c.n_cells, -1, dtype=np.int64)
-    specs = list(populations or []) + [(model, None)]
     resolved: list[NeuronModel] = []
-    for k, (m, selection) in enumerate(specs):
+    for k, (m, selection, _) in enumerate(entries):
         inst = _model_instance(m, order)
         resolved.append(inst)
         idx = np.arange(c.n_cells) if selection is None else c.select(selection)
         idx = idx[owner[idx] < 0]
         owner[idx] = k
+    present = [k for k in range(len(entries)) if np.any(owner == k)]
+    # the engine ticks at the finest step; every population's step is a whole number of ticks
+    step_s = {k: float(entries[k][2] or dt_s) for k in present}
+    tick_s = min(step_s.values(), default=dt_s)
+    if any(entries[k][2] is not None for k in present) and all(isinstance(resolved[k], BusbiceModel)
+                                                               for k in present):
+        raise ConfigError("a busbice population's own @dt= needs a continuous-time population beside it: "
+                          "busbice alone ticks once per closed-loop period")
     pops = []
-    for k, inst in enumerate(resolved):
+    for k in present:
+        inst = resolved[k]
+        every = whole_ticks(step_s[k], tick_s)
+        if every is None:
+            raise ConfigError(
+                f"population {_label(inst, entries[k][1])}: its step {fmt_dt(step_s[k])} is not a whole number of "
+                f"the network's finest step {fmt_dt(tick_s)} (every population's step must be a multiple of it)")
         cells_k = np.flatnonzero(owner == k).astype(np.int64)
-        if cells_k.size == 0:
-            continue
         names = tuple(c.cells[i] for i in cells_k)
         overrides = params.get(inst.name)
-        if isinstance(inst, ContractModel):  # it integrates over the network's dt_s
-            overrides = {**(overrides or {}), "dt_s": dt_s}
-        pops.append(Population(inst, cells_k, inst.params(names, overrides)))
+        if not isinstance(inst, BusbiceModel):  # lif and contract models integrate over their step
+            overrides = {**(overrides or {}), "dt_s": step_s[k]}
+        pops.append(Population(inst, cells_k, inst.params(names, overrides), dt_s=step_s[k], every=every))
+    dt_s = tick_s
 
     keep = np.ones(c.n_edges, dtype=bool)
     if synapse_classes is not None:
@@ -387,6 +440,25 @@ def _attach_couplings(net: Network) -> Network:
                 n, local[net.pre[m]], local[net.post[m]], net.weight[m])
         pops.append(replace(pop, params=params))
     return replace(net, populations=tuple(pops))
+
+
+def _label(model: NeuronModel, selection) -> str:
+    return f"{model.name}:{selection}" if selection is not None else f"{model.name} (the cells no population claims)"
+
+
+def _population_entry(entry) -> tuple[Any, Any, float | None]:
+    """(model, selection) or (model, selection, dt_s) -> (model, selection, dt_s or None); a
+    selection string may end in ``@dt=<step>`` (:mod:`worminator.engine.population_time`)."""
+    if len(entry) not in (2, 3):
+        raise ConfigError(f"population {entry!r}: expected (model, cells) or (model, cells, dt_s)")
+    m, selection = entry[0], entry[1]
+    own = entry[2] if len(entry) == 3 else None
+    if isinstance(selection, str):
+        selection, written = split_selection_dt(selection, f"population {getattr(m, 'name', m)}:")
+        own = written if own is None else own
+    if own is not None and not float(own) > 0:
+        raise ConfigError(f"population {getattr(m, 'name', m)}:{selection}: dt_s must be positive, got {own}")
+    return m, selection, None if own is None else float(own)
 
 
 def _is_contract(name: str) -> bool:

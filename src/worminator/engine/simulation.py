@@ -121,6 +121,7 @@ class Simulation:
     def reset(self) -> None:
         """Back to tick 0 and the initial state (random if asked, from ``self.rng``)."""
         self.tick = 0
+        self._held = None
         self._state = [p.model.init_state(p.params, self.n_instances) for p in self.network.populations]
         if self._random_initial_state:
             for p, s in zip(self.network.populations, self._state, strict=True):
@@ -540,6 +541,17 @@ class Simulation:
         return {"state": rec_state if record_cells is not None else None,
                 "fired": rec_fired if want_fired else None, "motor": motor}
 
+    def _held_inputs(self) -> dict[int, dict[str, np.ndarray]]:
+        """Per population stepping every k > 1 ticks: what has been delivered to it since its
+        last step ((B, n_pop) sums), kept across calls (a closed-loop period may end
+        between its steps only when the period is not a whole number of them, an error)."""
+        held = getattr(self, "_held", None)
+        if held is None or held[0] is not self.network:
+            held = (self.network, {k: _held_arrays(self.n_instances, p.cells.size)
+                                   for k, p in enumerate(self.network.populations) if p.every > 1})
+            self._held = held
+        return held[1]
+
     def _advance_general(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
         net = self.network
         B, N = self.n_instances, net.n_cells
@@ -556,6 +568,9 @@ class Simulation:
         fired = np.zeros((B, N), bool)
         stim_fire = np.zeros((B, N), bool)
         syn_total, syn_after, stim = (np.zeros((B, N)) for _ in range(3))
+        # a population stepping every k > 1 ticks takes, at its step, what was delivered to
+        # it over its k ticks (docs/models.md "Time"): held here between its steps
+        held = self._held_inputs()
 
         def apply(kind, t):
             for on, s in kind:
@@ -570,10 +585,13 @@ class Simulation:
             keep = None
             if active is not None and not active[min(t, active.shape[0] - 1)].all():
                 keep = [{k: v.copy() for k, v in st.items()} for st in self._state]
+                keep_held = {k: {n: a.copy() for n, a in acc.items()} for k, acc in held.items()}
             apply(inject, t)
             apply(clamps, t)
-            for p, st in zip(net.populations, self._state, strict=True):
-                fired[:, p.cells] = p.model.fired(p.params, st)
+            tick = self.tick
+            steps = [(tick + 1) % p.every == 0 for p in net.populations]
+            for p, st, on in zip(net.populations, self._state, steps, strict=True):
+                fired[:, p.cells] = p.model.fired(p.params, st) if on else False
             stim_fire[...] = False
             stim_fire[:, shared_cell[shared_ptr[t]:shared_ptr[t + 1]]] = True
             if inst_ptr.size > 1:
@@ -581,9 +599,18 @@ class Simulation:
                     q = t * B + b
                     stim_fire[b, inst_cell[inst_ptr[q]:inst_ptr[q + 1]]] = True
             (deliver if B * N >= 64 * PARALLEL_MIN_WORK else deliver_serial)(fired, stim_fire, net.indptr, net.post, net.weight, syn_total, syn_after, stim)
-            for p, st in zip(net.populations, self._state, strict=True):
+            for k, (p, st, on) in enumerate(zip(net.populations, self._state, steps, strict=True)):
                 c = p.cells
-                p.model.update(p.params, st, fired[:, c], syn_total[:, c], syn_after[:, c], stim[:, c])
+                if k not in held:
+                    p.model.update(p.params, st, fired[:, c], syn_total[:, c], syn_after[:, c], stim[:, c])
+                    continue
+                acc = held[k]
+                for name, arr in (("syn_total", syn_total), ("syn_after", syn_after), ("stim", stim)):
+                    acc[name] += arr[:, c]
+                if on:
+                    p.model.update(p.params, st, fired[:, c], acc["syn_total"], acc["syn_after"], acc["stim"])
+                    for arr in acc.values():
+                        arr[...] = 0.0
             apply(clamps, t)
             full = self.state
             if net.readout is not None:
@@ -594,10 +621,11 @@ class Simulation:
                     # non-spiking cells' spike equivalents, summed in list order as the
                     # composed kernel sums them (cumsum is sequential)
                     val = fired.astype(np.float64)
-                    for p, st in zip(net.populations, self._state, strict=True):
+                    for p, st, on in zip(net.populations, self._state, steps, strict=True):
                         own = getattr(p.model, "readout_values", lambda *_: None)(p.params, st)
                         if own is not None:
-                            val[:, p.cells] = own
+                            # a cell's equivalents of one of its own steps, counted at the step
+                            val[:, p.cells] = own if on else 0.0
                     for side, cells in ((0, self._left), (1, self._right)):
                         motor[t, :, side] = np.cumsum(val[:, cells], axis=1)[:, -1] if cells.size else 0.0
                 else:
@@ -611,6 +639,9 @@ class Simulation:
                 for st, old in zip(self._state, keep, strict=True):
                     for k in st:
                         st[k][idle] = old[k][idle]
+                for k, acc in held.items():  # idle instances receive nothing either
+                    for n, a in acc.items():
+                        a[idle] = keep_held[k][n][idle]
                 full = self.state
                 motor[t, idle] = 0
                 fired[idle] = False
@@ -620,6 +651,10 @@ class Simulation:
                 rec_fired[t] = fired
             self.tick += 1
         return {"state": rec_state, "fired": rec_fired, "motor": motor}
+
+
+def _held_arrays(n_instances: int, n_pop: int) -> dict[str, np.ndarray]:
+    return {name: np.zeros((n_instances, n_pop)) for name in ("syn_total", "syn_after", "stim")}
 
 
 def _csc_arrays(network: Network, dtype):

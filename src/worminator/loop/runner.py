@@ -423,16 +423,11 @@ class ClosedLoop:
 
     def brain_time(self) -> dict:
         """The brain's time per period, as the run records it: ``period_s`` (the body's
-        brain period, the config's ``brain_dt_s``), ``shared_clock`` (True: the engine has
-        one clock, so every population steps at the network's dt_s) and per population
-        ``model``, ``cells``, ``brain_dt_s`` (its time step) and ``steps_per_period``
-        (brain_dt_s x steps_per_period = period_s)."""
-        net = self.network
-        steps = self.brain_steps_per_period
-        dt_s = net.dt_s if net.continuous_time else self.brain_dt_s
-        return {"period_s": self.brain_dt_s, "shared_clock": True,
-                "populations": [{"model": p.model.name, "cells": int(p.cells.size), "brain_dt_s": dt_s,
-                                 "steps_per_period": steps} for p in net.populations]}
+        brain period, the config's ``brain_dt_s``), ``shared_clock`` (True: every population
+        steps at the engine's tick ``engine_dt_s``) and per population ``model``, ``cells``,
+        ``brain_dt_s`` (its own time step) and ``steps_per_period`` (brain_dt_s x
+        steps_per_period = period_s): :meth:`worminator.engine.network.Network.brain_time`."""
+        return {"period_s": self.brain_dt_s, **self.network.brain_time(self.brain_dt_s)}
 
 
 def _make_world(config: LoopConfig):
