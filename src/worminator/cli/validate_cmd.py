@@ -50,6 +50,9 @@ def register(sub) -> None:
                    help="electrode firings per second in the train (default: 100)")
     q.add_argument("--window-s", type=float, default=0.3, metavar="SECONDS",
                    help="response window from pulse onset (default: 0.3)")
+    q.add_argument("--dt-s", default=None, metavar="MODEL=SECONDS[,...]",
+                   help="a model's time step, e.g. hh=1e-4 (default: the model's own: hh 2.5e-5, others 1e-3); "
+                        "the report states every model's step")
     q.add_argument("--no-signs", action="store_true",
                    help="skip the network signed from neurotransmitter/receptor data (Fenyves et al. 2020)")
     q.add_argument("--shuffle-signed", action="store_true",
@@ -73,6 +76,26 @@ def _models(spec: str) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+def _dt_s(spec: str | None, models: list[str]) -> dict[str, float]:
+    """``--dt-s hh=1e-4,graded=2e-3`` -> {model: seconds}; ConfigError naming the flag."""
+    out: dict[str, float] = {}
+    for item in (spec or "").split(","):
+        if not item.strip():
+            continue
+        model, sep, value = item.partition("=")
+        model = model.strip()
+        try:
+            dt = float(value)
+        except ValueError:
+            dt = math.nan
+        if not sep or not model or not (math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"--dt-s {item.strip()!r}: expected MODEL=SECONDS with a positive step, e.g. hh=1e-4")
+        if model not in models:
+            raise ConfigError(f"--dt-s {item.strip()}: {model!r} is not among --model ({', '.join(models)})")
+        out[model] = dt
+    return out
+
+
 def _atlas(args: argparse.Namespace) -> int:
     from worminator.connectome import load
     from worminator.validation.atlas import simulations_per_model, validate_atlas
@@ -92,6 +115,7 @@ def _atlas(args: argparse.Namespace) -> int:
     if args.shuffle_signed and args.no_signs:
         raise ConfigError("--shuffle-signed shuffles the transmitter-signed network, which --no-signs leaves out")
     models = _models(args.model)
+    dt_s = _dt_s(args.dt_s, models)
     protocol = Protocol(pulse_s=args.pulse_s, rate_hz=args.rate_hz, window_s=args.window_s)
     out = writable_folder("--out", args.out)
     started = time.perf_counter()
@@ -119,6 +143,7 @@ def _atlas(args: argparse.Namespace) -> int:
         result = validate_atlas(connectome, atlas, models, n_shuffles=args.shuffles, seed=args.seed,
                                 protocol=protocol, signs=signs, sign_note=note,
                                 n_swaps_per_edge=args.swaps_per_edge, shuffle_signed=args.shuffle_signed,
+                                dt_s=dt_s,
                                 progress=progress)
     finally:
         if bar is not None:

@@ -15,7 +15,7 @@ n_atlas), NaN outside the pairs used.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,6 +72,9 @@ class AtlasValidation:
     timings_s: dict[str, float] = field(default_factory=dict)
     #: model -> network name -> response values that were not finite (scored as silent)
     diverged: dict[str, dict[str, int]] = field(default_factory=dict)
+    #: model -> the time step its networks ran at (s); given: the models whose step was set
+    dt_s: dict[str, float] = field(default_factory=dict)
+    dt_given: tuple[str, ...] = ()
 
 
 def to_atlas_space(block: np.ndarray, rows: np.ndarray, cols: np.ndarray, n_atlas: int) -> np.ndarray:
@@ -126,17 +129,26 @@ def validate_atlas(
     sign_note: str = "",
     n_swaps_per_edge: int = 10,
     shuffle_signed: bool = False,
+    dt_s: Mapping[str, float] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> AtlasValidation:
     """Run the comparison; ``signs`` (atlas space, from ``load_synapse_signs``) adds the
     transmitter-signed network, and ``shuffle_signed`` gives it p-values against its own
     shuffles (same seeds; each edge keeps its sign as it moves), simulated too;
-    ``progress(label)`` is called after each simulation."""
+    ``dt_s`` (model -> seconds) sets a model's time step (default: the model's own, e.g.
+    hh 0.025 ms, else 1 ms; the protocol's times stay in seconds, so a coarser step means
+    fewer ticks); ``progress(label)`` is called after each simulation."""
     import time
 
     from worminator.engine import compile_network
 
     protocol = protocol or Protocol()
+    dt_s = dict(dt_s or {})
+    for m, v in dt_s.items():
+        if m not in models:
+            raise ConfigError(f"--dt-s {m}=...: {m} is not among the models run ({', '.join(models)})")
+        if not (np.isfinite(v) and v > 0):
+            raise ConfigError(f"--dt-s {m}={v:g}: the time step must be a positive number of seconds")
     if n_shuffles < 0:
         raise ConfigError(f"--shuffles must be >= 0, got {n_shuffles}")
     names = map_names(atlas.neuron_ids, connectome.cells)
@@ -193,12 +205,14 @@ def validate_atlas(
 
     responses: dict[str, np.ndarray] = {}
     diverged_by_model: dict[str, dict[str, int]] = {}
+    step_by_model: dict[str, float] = {}
     for model in models:
         t0 = time.perf_counter()
         diverged: dict[str, int] = {}
 
         def run(c: Connectome, model: str = model, diverged: dict = diverged) -> np.ndarray:
-            net = compile_network(c, model, readout=None)
+            net = compile_network(c, model, readout=None, dt_s=dt_s.get(model))
+            step_by_model[model] = float(net.dt_s)
             block = simulate_responses(net, stim_cells, protocol, recorded=resp_cells, seed=seed)
             bad = ~np.isfinite(block)
             if bad.any():
@@ -239,7 +253,7 @@ def validate_atlas(
         atlas=atlas, names=names, pairs=pairs, significant=significant, protocol=protocol,
         n_shuffles=n_shuffles, seed=seed, connectome=connectome.name or connectome.source,
         scores=scores, responses=responses, anatomy=anatomy, sign_note=sign_note, timings_s=timings,
-        diverged=diverged_by_model,
+        diverged=diverged_by_model, dt_s=step_by_model, dt_given=tuple(m for m in models if m in dt_s),
     )
 
 

@@ -58,6 +58,8 @@ def to_json(result: AtlasValidation) -> dict:
         "transmitter_signs": result.sign_note,
         "scores": {model: [_score_json(s) for s in scores] for model, scores in result.scores.items()},
         "diverged_responses": result.diverged,
+        "dt_s": result.dt_s,
+        "dt_given": list(result.dt_given),
         "timings_s": {k: round(v, 3) for k, v in result.timings_s.items()},
     }
 
@@ -148,6 +150,8 @@ def to_markdown(result: AtlasValidation) -> str:
         f"{j['stimulated_neurons']} stimulated neurons, each one instance of one batch per network.",
         f"Stimulation: `fire` electrode at {p.rate_hz:g} Hz for {p.pulse_s:g} s; response = mean state over "
         f"{p.window_s:g} s from pulse onset, stimulated instance minus an unstimulated control instance.",
+        "Time step: " + ", ".join(f"`{m}` {dt * 1e3:g} ms" + (" (set by --dt-s)" if m in result.dt_given else "")
+                                  for m, dt in result.dt_s.items()) + ".",
         f"Null: {result.n_shuffles} degree-preserving shuffles (seeds {result.seed + 1}..{result.seed + result.n_shuffles}); "
         "p = (1 + #{shuffle >= observed}) / (1 + shuffles), one-sided.",
         "",
