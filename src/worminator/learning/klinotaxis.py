@@ -71,6 +71,34 @@ class Klinotaxis:
         return 1.0 if (t_s % self.sweep_period_s) < 0.5 * self.sweep_period_s else -1.0
 
 
+@dataclass(frozen=True)
+class TurnWhenFalling:
+    """The pirouette strategy as a steady turn (klinokinesis; Pierce-Shimomura et al. 1999):
+    constant forward speed ``speed_mps``, a constant curvature ``offset_radps`` and
+    ``turn_radps`` more while the food at the nose falls (dC/dt < 0 over the last period).
+    A heading down the gradient is turned away from until the concentration rises, a heading
+    up it is kept; at the source the robot circles it (radius speed / turn rate). It is what
+    the ``steer`` motor law (body/motor_steer.py) lets a network command: the turn rate is
+    ``offset + gain x (left - right)``, so a network that adds ``turn_radps / gain`` units of
+    left-minus-right while the food falls does the same.
+
+    The defaults: the steer law's speed and offset, and the turn rate below its 1.5 rad/s
+    clip; measured in docs/learning.md ("An upper reference").
+    """
+
+    speed_mps: float = 0.1
+    turn_radps: float = 1.0
+    offset_radps: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("speed_mps", "turn_radps", "offset_radps"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"turn-when-falling: {name} must be a finite number, got {v!r}")
+        if self.speed_mps < 0:
+            raise ConfigError(f"turn-when-falling: speed_mps must be >= 0, got {self.speed_mps!r}")
+
+
 @dataclass
 class KlinotaxisRun:
     """What :func:`drive` records: poses at every period boundary.
@@ -105,7 +133,7 @@ def wheel_sums(motor_map: DifferentialMotorMap, robot, v_mps, omega_radps) -> tu
     return v_left_wheel, v_right_wheel
 
 
-def drive(world: World, duration_s: float, controller: Klinotaxis | None = None,
+def drive(world: World, duration_s: float, controller: Klinotaxis | TurnWhenFalling | None = None,
           dt_s: float | None = None) -> KlinotaxisRun:
     """Run ``controller`` on every robot of ``world`` (from its current poses) for
     ``duration_s``, one command per ``dt_s`` (default: the scanner period, the brain's).
@@ -136,7 +164,7 @@ def drive(world: World, duration_s: float, controller: Klinotaxis | None = None,
     ticked = np.ones(n, bool)
     v = np.full(n, ctl.speed_mps)
     # the running mean as an exponential filter sampled once per period
-    alpha = 1.0 - math.exp(-dt / ctl.adaptation_s)
+    alpha = 1.0 - math.exp(-dt / ctl.adaptation_s) if isinstance(ctl, Klinotaxis) else 0.0
     for k in range(n_ticks):
         world.sense()
         c = world.observed[:, col].copy()
@@ -145,8 +173,11 @@ def drive(world: World, duration_s: float, controller: Klinotaxis | None = None,
             mean_rate[:] = rate
         adapted = rate - mean_rate
         mean_rate += alpha * (rate - mean_rate)
-        s = ctl.sweep_sign(k * dt)
-        omega = s * (ctl.sweep_radps + ctl.steer_radps * np.sign(adapted))
+        if isinstance(ctl, TurnWhenFalling):
+            omega = np.where(rate < 0.0, ctl.offset_radps + ctl.turn_radps, ctl.offset_radps)
+        else:
+            s = ctl.sweep_sign(k * dt)
+            omega = s * (ctl.sweep_radps + ctl.steer_radps * np.sign(adapted))
         left, right = wheel_sums(world.motor_map, world.robot, v, omega)
         world.act(left, right, ticked, dt_s=dt)
         previous = c
@@ -156,7 +187,7 @@ def drive(world: World, duration_s: float, controller: Klinotaxis | None = None,
     return KlinotaxisRun(xs, ys, hs, contact, food, dt)
 
 
-def evaluate_klinotaxis(task, starts=None, controller: Klinotaxis | None = None):
+def evaluate_klinotaxis(task, starts=None, controller: Klinotaxis | TurnWhenFalling | None = None):
     """The controller's :class:`~worminator.learning.evaluate.Fitness` on ``task`` from
     ``starts`` (default: the task's train starts): one candidate (C = 1), S episodes.
 
@@ -213,4 +244,4 @@ def evaluate_klinotaxis(task, starts=None, controller: Klinotaxis | None = None)
     return Fitness(fit, measures, np.zeros(1))
 
 
-__all__ = ["FOOD_COLUMN", "Klinotaxis", "KlinotaxisRun", "drive", "evaluate_klinotaxis", "wheel_sums"]
+__all__ = ["FOOD_COLUMN", "Klinotaxis", "KlinotaxisRun", "TurnWhenFalling", "drive", "evaluate_klinotaxis", "wheel_sums"]
