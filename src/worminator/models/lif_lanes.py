@@ -10,10 +10,15 @@ doubles (instances innermost) and which lanes fired as a bit mask per cell.
    event-driven kernel makes them (fired cells ascending, out-edges in CSR order), and a lane
    whose pre did not fire is left untouched, so the floating-point sums are the same;
 3. electrode-fired cells deliver per lane, in the order of the electrode set;
-4. fired cells reset and start their refractory period.
+4. fired cells reset and start their refractory period, lane by lane (about 11% of the
+   lanes fire on the C. elegans benchmark).
 
 The vector code is LLVM IR through numba intrinsics, as in the busbice lane kernel (whose
-helpers it shares): plain numba loops over rows need run-time aliasing checks per row.
+helpers it shares): plain numba loops over rows need run-time aliasing checks per row. It
+works on 4-lane chunks (one AVX2 register of doubles), not whole 64-lane rows: without
+AVX-512, LLVM turns <64 x i1> masks into per-bit inserts and extracts and a
+load-select-store into a masked store (vmaskmovpd), which made the kernel ~2x slower on an
+AVX2 AMD EPYC.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import numba as nb
 import numpy as np
 from llvmlite import ir
 from numba.core import cgutils, types
+from numba.cpython.unsafe.numbers import trailing_zeros
 from numba.extending import intrinsic
 
 from worminator.models.electrode_sets import electrode_set
@@ -50,10 +56,6 @@ def _lanes(context, dtype):
     return ir.VectorType(context.get_data_type(dtype), LIF_LANES)
 
 
-
-
-
-
 def _bits(builder, mask):
     """int64 lane bits (the low LIF_LANES) -> <LIF_LANES x i1>."""
     if LIF_LANES < 64:
@@ -61,47 +63,79 @@ def _bits(builder, mask):
     return builder.bitcast(mask, _MASK)
 
 
-def _mask_bits(builder, mask):
-    """<LIF_LANES x i1> -> int64 lane bits."""
-    bits = builder.bitcast(mask, ir.IntType(LIF_LANES))
-    return builder.zext(bits, _I64) if LIF_LANES < 64 else bits
+#: lanes per SIMD chunk of the AVX2-friendly intrinsics: one ymm of doubles. Whole 64-lane
+#: rows with <64 x i1> masks compile, without AVX-512, to per-bit inserts and extracts
+#: (~200 instructions per row) and to masked stores (slow on AMD); 4-lane chunks turn a
+#: mask into vpand + vpcmpeqq and back into one vmovmskpd
+CHUNK = 4
+PULL_GROUP = 4
 
 
+def _chunk_bits(builder, bits, c):
+    """Lanes 4c..4c+3 of the int64 lane bits ``bits`` -> <4 x i1> (broadcast, and, compare)."""
+    vty = ir.VectorType(_I64, CHUNK)
+    sel = ir.Constant(vty, [1 << (CHUNK * c + k) if CHUNK * c + k < 63 else -(1 << 63) for k in range(CHUNK)])
+    return builder.icmp_unsigned("==", builder.and_(_splat(builder, bits, vty), sel), sel)
 
 
+def _opaque(builder, value):
+    """``value``, through an empty inline-asm register move LLVM cannot see into: stops it
+    from turning ``store(select(m, load(p), x), p)`` into a masked store (vmaskmovpd, ~10x
+    slower than a blend and a plain store on AMD Zen)."""
+    fn = ir.FunctionType(value.type, [value.type])
+    return builder.call(ir.InlineAsm(fn, "", "=x,0"), [value])
 
 
+def _chunk_ptr(builder, row, c, vty):
+    """Chunk c of a row pointer (a <LIF_LANES x T>*) as a <4 x T>*."""
+    return builder.gep(builder.bitcast(row, vty.as_pointer()), [ir.Constant(_I64, c)])
 
 
 @intrinsic
 def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes):
     """Row i in the lanes of ``lanes`` (the others hold v and refractory, and do not fire):
     refractory lanes count down and hold v; the others integrate exactly,
-    v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits)."""
+    v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits).
+    ``v_inf``: (N, LIF_LANES) rows, or one value for every lane of row i. In CHUNK-lane
+    chunks."""
     sig = types.void(v, refractory, fired, v_inf, i, decay, threshold, lanes)
 
     def codegen(context, builder, sig, args):
         v_a = context.make_array(sig.args[0])(context, builder, args[0])
         r_a = context.make_array(sig.args[1])(context, builder, args[1])
         f_a = context.make_array(sig.args[2])(context, builder, args[2])
-        vi_a = context.make_array(sig.args[3])(context, builder, args[3])
         i = args[4]
-        fv = _lanes(context, sig.args[0].dtype)
-        rv = _lanes(context, sig.args[1].dtype)
-        on = _bits(builder, args[7])
-        rp = _row_ptr(builder, r_a, i, rv)
-        r = _vload(builder, rp)
-        busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * LIF_LANES))
-        count_down = builder.and_(busy, on)
-        _vstore(builder, builder.select(count_down, builder.sub(r, ir.Constant(rv, [1] * LIF_LANES)), r), rp)
-        hold = builder.or_(busy, builder.not_(on))
-        vp = _row_ptr(builder, v_a, i, fv)
-        old = _vload(builder, vp)
-        vinf = _vload(builder, _row_ptr(builder, vi_a, i, fv))
-        x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), _splat(builder, args[5], fv)))
-        _vstore(builder, builder.select(hold, old, x), vp)
-        fire = builder.and_(builder.not_(hold), builder.fcmp_ordered(">", x, _splat(builder, args[6], fv)))
-        builder.store(_mask_bits(builder, fire), builder.gep(f_a.data, [i]))
+        fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
+        rv = ir.VectorType(context.get_data_type(sig.args[1].dtype), CHUNK)
+        vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
+        rrow = _row_ptr(builder, r_a, i, _lanes(context, sig.args[1].dtype))
+        if isinstance(sig.args[3], types.Array):
+            vi_a = context.make_array(sig.args[3])(context, builder, args[3])
+            virow = _row_ptr(builder, vi_a, i, _lanes(context, sig.args[3].dtype))
+            vinf_splat = None
+        else:  # one v_inf for every lane of the row: no row to stream through the cache
+            vinf_splat = _splat(builder, context.cast(builder, args[3], sig.args[3], sig.args[0].dtype), fv)
+        decay = _splat(builder, args[5], fv)
+        thr = _splat(builder, args[6], fv)
+        zero = ir.Constant(rv, [0] * CHUNK)
+        one = ir.Constant(rv, [1] * CHUNK)
+        bits = ir.Constant(_I64, 0)
+        for c in range(LIF_LANES // CHUNK):
+            on = _chunk_bits(builder, args[7], c)
+            rp = _chunk_ptr(builder, rrow, c, rv)
+            r = _vload(builder, rp)
+            busy = builder.icmp_signed(">", r, zero)
+            _vstore(builder, builder.select(builder.and_(busy, on), builder.sub(r, one), r), rp)
+            hold = builder.or_(busy, builder.not_(on))
+            vp = _chunk_ptr(builder, vrow, c, fv)
+            old = _vload(builder, vp)
+            vinf = vinf_splat if vinf_splat is not None else _vload(builder, _chunk_ptr(builder, virow, c, fv))
+            x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), decay))
+            _vstore(builder, builder.select(hold, _opaque(builder, old), x), vp)
+            fire = builder.and_(builder.not_(hold), builder.fcmp_ordered(">", x, thr))
+            nib = builder.zext(builder.bitcast(fire, ir.IntType(CHUNK)), _I64)
+            bits = builder.or_(bits, builder.shl(nib, ir.Constant(_I64, CHUNK * c)))
+        builder.store(bits, builder.gep(f_a.data, [i]))
         return context.get_dummy_value()
 
     return sig, codegen
@@ -111,7 +145,8 @@ def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, 
 def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
     """v[i] += in_w[k] in the lanes where in_pre[k] fired, for k in lo..hi-1 in order.
     In-edges whose pre fired in no lane are dropped first (scratch ``masks``, ``weights``,
-    at least hi - lo long): they would add nothing."""
+    at least hi - lo long): they would add nothing. Then PULL_GROUP chunks of CHUNK lanes
+    at a time, one accumulator register each, loop over the kept edges (in L1)."""
     sig = types.void(v, fired, in_pre, in_w, lo, hi, i, masks, weights)
 
     def codegen(context, builder, sig, args):
@@ -122,7 +157,7 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
         m_a = context.make_array(sig.args[7])(context, builder, args[7])
         ws_a = context.make_array(sig.args[8])(context, builder, args[8])
         lo, hi, i = args[4], args[5], args[6]
-        fv = _lanes(context, sig.args[0].dtype)
+        fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
         count = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
         with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
             k = builder.add(lo, loop.index)
@@ -132,41 +167,25 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
             builder.store(builder.load(builder.gep(w_a.data, [k])), builder.gep(ws_a.data, [n]))
             live = builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(_I64, 0)), _I64)
             builder.store(builder.add(n, live), count)
-        vp = _row_ptr(builder, v_a, i, fv)
-        slot = cgutils.alloca_once(builder, fv)
-        builder.store(_vload(builder, vp), slot)
-        with cgutils.for_range(builder, builder.load(count)) as loop:
-            m = _bits(builder, builder.load(builder.gep(m_a.data, [loop.index])))
-            cur = builder.load(slot)
-            w = _splat(builder, builder.load(builder.gep(ws_a.data, [loop.index])), fv)
-            builder.store(builder.select(m, builder.fadd(cur, w), cur), slot)
-        _vstore(builder, builder.load(slot), vp)
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-@intrinsic
-def _lif_reset(typingctx, v, refractory, count, bits, i, v_reset, hold):
-    """In the lanes of ``bits``: v[i] = v_reset, refractory[i] = hold, count[i] += 1."""
-    sig = types.void(v, refractory, count, bits, i, v_reset, hold)
-
-    def codegen(context, builder, sig, args):
-        v_a = context.make_array(sig.args[0])(context, builder, args[0])
-        r_a = context.make_array(sig.args[1])(context, builder, args[1])
-        c_a = context.make_array(sig.args[2])(context, builder, args[2])
-        m = _bits(builder, args[3])
-        i = args[4]
-        fv = _lanes(context, sig.args[0].dtype)
-        rv = _lanes(context, sig.args[1].dtype)
-        cv = _lanes(context, sig.args[2].dtype)
-        vp = _row_ptr(builder, v_a, i, fv)
-        _vstore(builder, builder.select(m, _splat(builder, args[5], fv), _vload(builder, vp)), vp)
-        rp = _row_ptr(builder, r_a, i, rv)
-        hold = context.cast(builder, args[6], sig.args[6], sig.args[1].dtype)
-        _vstore(builder, builder.select(m, _splat(builder, hold, rv), _vload(builder, rp)), rp)
-        cp = _row_ptr(builder, c_a, i, cv)
-        _vstore(builder, builder.add(_vload(builder, cp), builder.zext(m, cv)), cp)
+        n_live = builder.load(count)
+        vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
+        # PULL_GROUP chunks per pass over the edges: independent accumulators hide the
+        # add + blend latency (one chunk alone is latency-bound, ~4 cycles per edge)
+        slots = [cgutils.alloca_once(builder, fv) for _ in range(PULL_GROUP)]
+        for g in range(LIF_LANES // CHUNK // PULL_GROUP):
+            chunks = [g * PULL_GROUP + q for q in range(PULL_GROUP)]
+            ptrs = [_chunk_ptr(builder, vrow, c, fv) for c in chunks]
+            for slot, vp in zip(slots, ptrs, strict=True):
+                builder.store(_vload(builder, vp), slot)
+            with cgutils.for_range(builder, n_live) as loop:
+                bits = builder.load(builder.gep(m_a.data, [loop.index]))
+                w = _splat(builder, builder.load(builder.gep(ws_a.data, [loop.index])), fv)
+                for slot, c in zip(slots, chunks, strict=True):
+                    m = _chunk_bits(builder, bits, c)
+                    cur = builder.load(slot)
+                    builder.store(builder.select(m, builder.fadd(cur, w), cur), slot)
+            for slot, vp in zip(slots, ptrs, strict=True):
+                _vstore(builder, builder.load(slot), vp)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -274,14 +293,17 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
                     s = stim_list[k]
                     for e in range(indptr[s], indptr[s + 1]):
                         vb[post[e], l] += out_w[e]
+            # reset lane by lane (~11% of the lanes fire): a masked row store is slow on AMD
             for i in range(n_cells):
-                bits = fired[i]
-                if bits != 0:
-                    _lif_reset(vb, refr, count, bits, i, v_reset[i], refractory_ticks[i] - 1)
+                rest = fired[i]
+                while rest != 0:
+                    l = trailing_zeros(rest)
+                    rest &= rest - 1
+                    vb[i, l] = v_reset[i]
+                    refr[i, l] = refractory_ticks[i] - 1
+                    count[i, l] += 1
                     if rec_spikes.shape[0] > 0:
-                        for l in range(n_lanes):
-                            if (bits >> l) & 1:
-                                rec_spikes[t, b0 + l, i] = True
+                        rec_spikes[t, b0 + l, i] = True
             if motor.shape[0] > 0:
                 _lanes_count(fired, left, total_l)
                 _lanes_count(fired, right, total_r)
