@@ -13,7 +13,8 @@ from worminator.errors import ConfigError
 def register(sub) -> None:
     p = sub.add_parser("learn", help="train the connectome's weights for a task (chemotaxis, foraging, ...)")
     p.add_argument("spec", metavar="SPEC.toml|PRESET",
-                   help="a learning task file or a preset: chemotaxis, foraging, obstacle-avoidance, barrier-reversal")
+                   help="a learning task file or a preset: chemotaxis, chemotaxis-graded, chemotaxis-steer, foraging, "
+                        "obstacle-avoidance, barrier-reversal")
     p.add_argument("--out", type=Path, required=True, metavar="DIR",
                    help="output folder: checkpoint.pkl, learned.graphml/.csv, learning_curve.png, report.md/.json")
     p.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.pkl (identical to a run never stopped)")
