@@ -4,8 +4,8 @@ hh for the touch-reversal circuit, graded for the ventral-cord motor neurons and
 body-wall muscles they drive, lif elsewhere, on one clock (hh's 0.025 ms), in the closed
 loop; and how the families meet, on three-cell networks, against docs/models.md's rules:
 an hh spike event reaches a graded cell as an exp current pulse of 2 pA per unit weight
-decaying over 5 ms; a graded cell's voltage reaches only cells of its own population
-(graded couplings across populations are not formed), so a lif cell does not see it.
+decaying over 5 ms; a graded cell's voltage reaches cells of its own population and,
+as a current into their held input, cells of the other populations (a lif cell too).
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def test_an_hh_spike_reaches_a_graded_cell_as_an_exp_current_pulse():
     np.testing.assert_allclose(i_syn[k], 10.0 * np.exp(-(k - t_fire) * HH_DT_S * 1e3 / 5.0), rtol=1e-9)
 
 
-def test_a_graded_cells_voltage_reaches_its_own_population_only():
+def test_a_graded_cells_voltage_reaches_its_own_population_and_the_others():
     def v_of_l_after_10_ms(net):
         """(model of L, L's membrane potential at the start, after 10 ms of G clamped high)."""
         k = int(net.population_of()[net.index["L"]])
@@ -112,9 +112,10 @@ def test_a_graded_cells_voltage_reaches_its_own_population_only():
             sim.step()
         return pop.model.name, before, float(sim.population_state(k)[var][0, at])
 
-    # L runs lif: no graded coupling across populations, and G never fires: L stays put
+    # L runs lif: G never fires, but its voltage reaches L across populations as a current
+    # (graded_in_scale, lif's 0.1 nA per unit weight; tests/engine/test_graded_across_models.py)
     model, before, after = v_of_l_after_10_ms(three_cells("lif"))
-    assert model == "lif" and after == before
+    assert model == "lif" and after > before + 1.0
     # the same edge inside the graded population carries G's voltage: L depolarises
     model, before, after = v_of_l_after_10_ms(three_cells("graded"))
     assert model == "graded" and after > before + 1.0

@@ -27,9 +27,10 @@ import numpy as np
 
 from worminator.connectome.readouts import choose_readout, readout_cells
 from worminator.connectome.types import SYNAPSE_CLASSES, Connectome
+from worminator.engine.graded_links import SCALE_PARAM as GRADED_SCALE
 from worminator.engine.population_time import fmt_dt, split_selection_dt, whole_ticks
 from worminator.errors import ConfigError
-from worminator.models.base import NeuronModel, get_model
+from worminator.models.base import NeuronModel, get_model, per_cell
 from worminator.models.busbice import BusbiceModel
 from worminator.models.contract import ContractModel, spec_of
 
@@ -350,6 +351,8 @@ def compile_network(
                                                                for k in present):
         raise ConfigError("a busbice population's own @dt= needs a continuous-time population beside it: "
                           "busbice alone ticks once per closed-loop period")
+    # graded cells drive the other populations' cells: each takes its graded_in_scale
+    graded_sources = any((s := spec_of(resolved[k])) is not None and s.graded is not None for k in present)
     pops = []
     for k in present:
         inst = resolved[k]
@@ -361,9 +364,18 @@ def compile_network(
         cells_k = np.flatnonzero(owner == k).astype(np.int64)
         names = tuple(c.cells[i] for i in cells_k)
         overrides = params.get(inst.name)
+        scale = None
+        if overrides and GRADED_SCALE in overrides:  # the engine's parameter, not the model's
+            overrides = dict(overrides)
+            scale = overrides.pop(GRADED_SCALE)
         if not isinstance(inst, BusbiceModel):  # lif and contract models integrate over their step
             overrides = {**(overrides or {}), "dt_s": step_s[k]}
-        pops.append(Population(inst, cells_k, inst.params(names, overrides), dt_s=step_s[k], every=every))
+        p = inst.params(names, overrides)
+        if graded_sources:
+            _graded_input_scale(inst, p, scale, len(names))
+        elif scale is not None:
+            raise ConfigError(f"{inst.name} {GRADED_SCALE}: no population of this network is graded")
+        pops.append(Population(inst, cells_k, p, dt_s=step_s[k], every=every))
     dt_s = tick_s
 
     keep = np.ones(c.n_edges, dtype=bool)
@@ -440,6 +452,23 @@ def _attach_couplings(net: Network) -> Network:
                 n, local[net.pre[m]], local[net.post[m]], net.weight[m])
         pops.append(replace(pop, params=params))
     return replace(net, populations=tuple(pops))
+
+
+def _graded_input_scale(model: NeuronModel, params: dict, given, n: int) -> None:
+    """Put the population's per-cell ``graded_in_scale`` into ``params`` (the current per
+    unit weight its cells take from graded cells of other populations;
+    :mod:`worminator.engine.graded_links`): ``given``, else a graded model's own
+    ``graded_scale``, else the model's ``graded_input_scale``; none for a model without."""
+    spec = spec_of(model)
+    default = params["graded_scale"] if spec is not None and spec.graded is not None else model.graded_input_scale
+    if given is None and default is None:
+        return
+    if default is None:
+        raise ConfigError(f"{model.name} {GRADED_SCALE}: {model.name} cells take no graded input "
+                          "(their tick takes spike sums only)")
+    params[GRADED_SCALE] = per_cell(default if given is None else given, n, np.float64, f"{model.name} {GRADED_SCALE}")
+    if not np.all(np.isfinite(params[GRADED_SCALE])):
+        raise ConfigError(f"{model.name}: parameter {GRADED_SCALE!r} must be finite")
 
 
 def _label(model: NeuronModel, selection) -> str:

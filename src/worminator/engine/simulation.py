@@ -17,6 +17,7 @@ import numpy as np
 from worminator.engine.composer import FireCSR, Outputs, TickValues
 from worminator.engine.electrodes import Record, Schedule, Stimulus, fire_csr
 from worminator.engine.fire_pack import pack_fire_events
+from worminator.engine.graded_links import GradedLinks
 from worminator.engine.kernels import (
     chosen_sets_csr,
     deliver,
@@ -102,6 +103,8 @@ class Simulation:
             in_abs = np.bincount(network.post, weights=np.abs(network.weight), minlength=network.n_cells)
             self._max_in = int(2 * in_abs.max(initial=0)) + 1
             self._csc = _csc_arrays(network, model.dtype)
+        # graded cells' currents into other populations' cells (the general path's)
+        self._graded_links = GradedLinks.of(network) if len(network.populations) > 1 else None
         ro = network.readout
         self._left = ro.left if ro is not None else np.zeros(0, np.int64)
         self._right = ro.right if ro is not None else np.zeros(0, np.int64)
@@ -552,6 +555,22 @@ class Simulation:
             self._held = held
         return held[1]
 
+    def _add_graded_currents(self, steps: list[bool]) -> dict[int, np.ndarray]:
+        """Add the graded cells' currents (from the state before the tick) to the held input
+        current of the cells they reach in populations that step this tick; returns those
+        populations' i_ext as it was, to be put back after the tick."""
+        links = self._graded_links
+        if links is None or not any(steps[k] for k in links.targets):
+            return {}
+        current = links.currents(self.state.astype(np.float64))
+        saved = {}
+        for k, (cells, local) in links.targets.items():
+            if steps[k]:
+                i_ext = self._state[k]["i_ext"]
+                saved[k] = i_ext.copy()
+                i_ext[:, local] += current[:, cells]
+        return saved
+
     def _advance_general(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
         net = self.network
         B, N = self.n_instances, net.n_cells
@@ -590,6 +609,7 @@ class Simulation:
             apply(clamps, t)
             tick = self.tick
             steps = [(tick + 1) % p.every == 0 for p in net.populations]
+            held_ext = self._add_graded_currents(steps)
             for p, st, on in zip(net.populations, self._state, steps, strict=True):
                 fired[:, p.cells] = p.model.fired(p.params, st) if on else False
             stim_fire[...] = False
@@ -611,6 +631,8 @@ class Simulation:
                     p.model.update(p.params, st, fired[:, c], acc["syn_total"], acc["syn_after"], acc["stim"])
                     for arr in acc.values():
                         arr[...] = 0.0
+            for k, i_ext in held_ext.items():  # the graded currents held for this tick only
+                self._state[k]["i_ext"][...] = i_ext
             apply(clamps, t)
             full = self.state
             if net.readout is not None:

@@ -50,6 +50,11 @@ class NeuronModel(ABC):
     primary: ClassVar[str]
     #: dtype of the primary variable.
     primary_dtype: ClassVar[Any]
+    #: current (in the unit of ``i_ext``) per unit weight that a cell takes from a graded cell
+    #: of another population at full presynaptic activation (the default of its
+    #: ``graded_in_scale``; :mod:`worminator.engine.graded_links`), or None: it takes no
+    #: graded input (busbice's tick takes integer spike sums only)
+    graded_input_scale: ClassVar[float | None] = None
 
     @abstractmethod
     def params(self, cells: tuple[str, ...], overrides: dict[str, Any] | None = None) -> dict[str, np.ndarray]:

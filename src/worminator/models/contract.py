@@ -279,6 +279,10 @@ class ModelSpec:
     default_delay_ms: float = 0.0
     #: spike equivalents per tick of a non-spiking cell, for the motor readout
     readout: Callable | None = None
+    #: current (``current_unit``) per unit weight from a graded cell of another population at
+    #: full activation, into ``i_ext`` for the tick (None: the model takes no graded input;
+    #: a graded model uses its own ``graded_scale``): :mod:`worminator.engine.graded_links`
+    graded_input_scale: float | None = 1.0
 
     def __post_init__(self) -> None:
         names = [s.name for s in self.state]
@@ -349,6 +353,7 @@ class ModelSpec:
             "name": self.name, "doc": self.doc, "source": self.source, "primary": self.primary,
             "spiking": self.spiking is not None, "input": self.synapse.kind,
             "gap_junctions": self.gap is not None, "graded": self.graded is not None, "delays": self.delays,
+            "graded_input_scale": self.graded_input_scale,
             "state": [{"name": s.name, "unit": s.unit, "doc": s.doc} for s in self.all_state],
             "params": [{"name": p.name, "unit": p.unit, "default": p.default, "doc": p.doc}
                        for p in self.all_params],
@@ -367,6 +372,7 @@ class ContractModel(NeuronModel):
         self.spec = spec
         self.name = spec.name  # type: ignore[misc]  # per instance: one class serves all specs
         self.primary = spec.primary  # type: ignore[misc]
+        self.graded_input_scale = spec.graded_input_scale  # type: ignore[misc]
         self.__doc__ = f"{spec.name}: {spec.doc}"
         self._kernels = None
 

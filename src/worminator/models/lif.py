@@ -22,10 +22,12 @@ from typing import Any, ClassVar
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
 from worminator.errors import ConfigError
 from worminator.models.base import NeuronModel, per_cell, register_model
 from worminator.models.electrode_sets import electrode_set
+from worminator.models.lif_lanes import CHUNK, lif_integrate_cells
 
 
 class LIFParams:
@@ -51,6 +53,8 @@ class LIFModel(NeuronModel):
     name: ClassVar[str] = "lif"
     primary: ClassVar[str] = "v"
     primary_dtype: ClassVar[Any] = np.float64
+    #: nA per unit weight from a graded cell at full activation (1 mV of v_inf at 10 MOhm)
+    graded_input_scale: ClassVar[float | None] = 0.1
 
     def params(self, cells, overrides=None):
         overrides = dict(overrides or {})
@@ -158,15 +162,24 @@ def _run_lif_range(
     amount = np.empty(post.shape[0], dtype=np.float64)
     for e in range(post.shape[0]):
         amount[e] = weight_scale[post[e]] * weight[e]
-    v_inf = np.empty(n_cells, dtype=np.float64)
-    fires = np.zeros(n_cells, dtype=np.int64)
+    # one instance's state in padded local rows (a multiple of CHUNK cells, in L1): pad cells
+    # have v = v_inf = 0, decay 1 and an infinite threshold, so they never fire
+    n_pad = (n_cells + CHUNK - 1) // CHUNK * CHUNK
+    vb = np.zeros(n_pad, dtype=np.float64)
+    rb = np.zeros(n_pad, dtype=np.int64)
+    v_inf = np.zeros(n_pad, dtype=np.float64)
+    dec = np.ones(n_pad, dtype=np.float64)
+    thr = np.full(n_pad, np.inf)
+    dec[:n_cells] = decay
+    thr[:n_cells] = v_threshold
+    words = np.zeros((n_pad + 63) // 64, dtype=np.int64)  # fired cells as bits, 64 per word
     fired_list = np.empty(n_cells, dtype=np.int64)
     stim_mark = np.zeros(n_cells, dtype=np.bool_)
     stim_list = np.empty(n_cells, dtype=np.int64)
     for b in range(b_lo, b_hi):
-        vb = v[b]
-        rb = refractory_left[b]
         for i in range(n_cells):  # i_ext is constant during a fused run
+            vb[i] = v[b, i]
+            rb[i] = refractory_left[b, i]
             v_inf[i] = v_rest[i] + r_m[i] * i_ext[b, i]
         for t in range(n_ticks):
             if active.shape[0] > 0 and not active[t, b]:
@@ -177,18 +190,18 @@ def _run_lif_range(
                     for r in range(rec_cells.shape[0]):
                         rec_v[t, b, r] = vb[rec_cells[r]]
                 continue
-            # 1-2. integrate (held while refractory), threshold: branch-free, vectorised
-            for i in range(n_cells):
-                r = rb[i]
-                x = v_inf[i] + (vb[i] - v_inf[i]) * decay[i]
-                busy = r > 0
-                rb[i] = r - 1 if busy else r
-                vb[i] = vb[i] if busy else x
-                fires[i] = 0 if busy or not x > v_threshold[i] else 1
-            n_fired = 0
-            for i in range(n_cells):
-                fired_list[n_fired] = i
-                n_fired += fires[i]
+            # 1-2. integrate (held while refractory), threshold: branch-free, CHUNK cells at a time
+            for w in range(words.shape[0]):
+                words[w] = 0
+            for i0 in range(0, n_pad, CHUNK):
+                words[i0 >> 6] |= lif_integrate_cells(vb, rb, v_inf, dec, thr, i0) << (i0 & 63)
+            n_fired = 0  # fired cells ascending
+            for w in range(words.shape[0]):
+                bits = words[w]
+                while bits != 0:
+                    fired_list[n_fired] = (w << 6) + trailing_zeros(bits)
+                    n_fired += 1
+                    bits &= bits - 1
             # 3. fired cells deliver, then electrode-fired ones (a set: a cell named twice counts once)
             for k in range(n_fired):
                 j = fired_list[k]
@@ -217,6 +230,9 @@ def _run_lif_range(
             if rec_v.shape[0] > 0:
                 for r in range(rec_cells.shape[0]):
                     rec_v[t, b, r] = vb[rec_cells[r]]
+        for i in range(n_cells):
+            v[b, i] = vb[i]
+            refractory_left[b, i] = rb[i]
 
 
 def run_lif(v, *args):
@@ -240,10 +256,12 @@ register_model(LIFModel())
 
 
 def _guard_kernel_cache() -> None:
-    # the kernel compiles in electrode_sets' helper; numba's cache keys on this file only
+    # the kernel compiles in electrode_sets' helper and lif_lanes' (simd's) vector code; numba's
+    # cache keys on this file only
     from worminator import kernel_cache
 
-    sources = [kernel_cache.module_path(m) for m in ("models.lif", "models.electrode_sets")]
+    sources = [kernel_cache.module_path(m) for m in ("models.lif", "models.electrode_sets", "models.lif_lanes",
+                                                      "models.simd")]
     kernel_cache.refresh([_run_lif_range], sources, ("lif",), "lif")
 
 
