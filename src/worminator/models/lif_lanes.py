@@ -192,6 +192,35 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
 
 
 @intrinsic
+def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
+    """The row kernel's integrate and threshold for cells i0..i0+CHUNK-1 of one instance
+    (1D contiguous arrays, at least i0 + CHUNK long): refractory cells count down and hold
+    v; the others integrate exactly, v = v_inf + (v - v_inf) * decay. Returns the fired
+    cells as int64 bits (bit k: cell i0 + k). Branch-free: ~11% of the cells fire at random,
+    so per-cell branches mispredict; and numba's plain loop over six arrays is not
+    vectorised (aliasing)."""
+    sig = types.int64(v, refractory, v_inf, decay, threshold, i0)
+
+    def codegen(context, builder, sig, args):
+        arrays = [context.make_array(sig.args[k])(context, builder, args[k]) for k in range(5)]
+        vecs = [ir.VectorType(context.get_data_type(sig.args[k].dtype), CHUNK) for k in range(5)]
+        ptrs = [builder.bitcast(builder.gep(a.data, [args[5]]), vt.as_pointer()) for a, vt in zip(arrays, vecs,
+                                                                                                   strict=True)]
+        rv = vecs[1]
+        r = _vload(builder, ptrs[1])
+        busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * CHUNK))
+        _vstore(builder, builder.select(busy, builder.sub(r, ir.Constant(rv, [1] * CHUNK)), r), ptrs[1])
+        old = _vload(builder, ptrs[0])
+        vinf = _vload(builder, ptrs[2])
+        x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), _vload(builder, ptrs[3])))
+        _vstore(builder, builder.select(busy, _opaque(builder, old), x), ptrs[0])
+        fire = builder.and_(builder.not_(busy), builder.fcmp_ordered(">", x, _vload(builder, ptrs[4])))
+        return builder.zext(builder.bitcast(fire, ir.IntType(CHUNK)), _I64)
+
+    return sig, codegen
+
+
+@intrinsic
 def _lanes_count(typingctx, fired, rows, out):
     """out[:] = per lane, how many of the cells ``rows`` (repeats count) fired."""
     sig = types.void(fired, rows, out)
