@@ -18,6 +18,7 @@ plus batched numba kernels over ``n_robots``:
 See ``docs/body.md`` for the conventions, the sources of every number and the derivations.
 """
 
+from worminator.body import motor_steer  # noqa: F401  (registers motor map kind 'steer', issue 13)
 from worminator.body.arena import Arena, Box, Circle, Polygon, Segment, arena_names, load_arena
 from worminator.body.kinematics import CONTACT_GAP_M, integrate, unicycle_step
 from worminator.body.motor_map import (
