@@ -89,3 +89,14 @@ def test_a_spike_reaches_a_graded_cell_as_an_exp_current_pulse(model):
     assert sim.population_state(k)["i_syn"][0, 0] == pytest.approx(10.0, rel=1e-12)  # 2 pA x 5
     sim.step()
     assert sim.population_state(k)["i_syn"][0, 0] == pytest.approx(10.0 * np.exp(-1.0 / 5.0), rel=1e-12)
+
+
+def test_worminator_models_lists_what_each_model_takes_from_graded_cells(capsys):
+    import json
+
+    from worminator.cli import main
+
+    assert main(["models", "--json"]) == 0
+    listed = {m["name"]: m for m in json.loads(capsys.readouterr().out)}
+    assert listed["lif"]["graded_input_scale"] == 0.1 and listed["busbice"]["graded_input_scale"] is None
+    assert listed["izhikevich"]["graded_input_scale"] == 1.0 and listed["graded"]["graded"] is True

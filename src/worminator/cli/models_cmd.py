@@ -40,7 +40,7 @@ def describe(model) -> dict:
         value = list(value) if isinstance(value, tuple) else value
         params.append({"name": name, "unit": _unit(name), "default": value, "doc": ""})
     return {"kind": "hand-written", "name": model.name, "doc": model.describe(), "primary": model.primary,
-            "params": params}
+            "params": params, "graded_input_scale": model.graded_input_scale}
 
 
 def run(args) -> int:
@@ -60,6 +60,13 @@ def run(args) -> int:
             unit = f" [{p['unit']}]" if p["unit"] else ""
             doc = f"  {p['doc']}" if p["doc"] else ""
             print(f"  {p['name']}{unit} = {p['default']}{doc}")
+        if m.get("graded"):
+            print("  from graded cells of other populations: graded_in_scale = its graded_scale")
+        elif m.get("graded_input_scale") is not None:
+            print(f"  from graded cells of other populations: graded_in_scale = {m['graded_input_scale']:g} "
+                  "(current per unit weight at full activation, into i_ext)")
+        else:
+            print("  from graded cells of other populations: nothing (no graded input)")
         if m.get("presets"):
             default = f" (default {m['default_preset']})" if m.get("default_preset") else ""
             print(f"  presets{default}: " + "; ".join(
