@@ -111,3 +111,97 @@ def is_cold(dispatchers) -> bool:
         except Exception:  # noqa: BLE001 -- private numba API; never let a hint break a run
             continue
     return False
+
+
+# ----------------------------------------------------------------------------------------
+# Compiling in a child process. numba compiles one kernel at a time on one core, and a first
+# run's kernels are independent until the period loop that calls them by address. So while
+# this process compiles some, a child process compiles others into the same on-disk cache,
+# on the second core; this process then loads them from there (issue 10: the first run).
+# ----------------------------------------------------------------------------------------
+
+#: set to "0" to compile every kernel in this process (the child is an optimisation only)
+CHILD_ENV = "WORMINATOR_COMPILE_CHILD"
+
+
+def argtypes_of(args: tuple) -> tuple:
+    """The numba signature a by-address callee is compiled for, from the values (or, for
+    views the caller makes, the numba types) passed to it: as ``kernel_calls.address_of``."""
+    from numba import typeof
+    from numba.core import types
+
+    from worminator.kernel_calls import canonical
+
+    return tuple(canonical(a if isinstance(a, types.Type) else typeof(a)) for a in args)
+
+
+class ChildCompile:
+    """A child process compiling (dispatcher, signature) jobs into numba's disk cache.
+
+    :meth:`wait` returns once it is done (or failed: then whatever it did not write is
+    compiled here on first use, as without a child; the result is the same machine code)."""
+
+    def __init__(self, proc, n_jobs: int) -> None:
+        self._proc, self.n_jobs = proc, n_jobs
+
+    def wait(self) -> bool:
+        """Block until the child exits; whether it compiled every job."""
+        try:
+            return self._proc.wait() == 0
+        except OSError:
+            return False
+
+
+def compile_in_child(jobs) -> ChildCompile | None:
+    """Start compiling ``jobs`` ([(dispatcher, args)], args as for :func:`argtypes_of`) in a
+    child process; None where nothing can be sent there: caching off, a kernel not importable
+    by module and name (a generated one), nothing cold, or ``WORMINATOR_COMPILE_CHILD=0``.
+
+    The child writes machine code for exactly these signatures to the cache this process
+    reads (it inherits NUMBA_CACHE_DIR), so a later ``dispatcher.compile(sig)`` here loads
+    it instead of compiling."""
+    import os
+    import pickle
+    import subprocess
+    import sys
+    import tempfile
+
+    if os.environ.get(CHILD_ENV, "1") == "0":
+        return None
+    payload = []
+    for d, args in jobs:
+        fn = getattr(d, "py_func", None)
+        mod = sys.modules.get(getattr(fn, "__module__", ""), None)
+        if (fn is None or getattr(mod, fn.__name__, None) is not d or not fn.__module__.startswith("worminator.")
+                or getattr(getattr(d, "_cache", None), "_cache_path", None) is None or not is_cold([d])):
+            continue
+        try:
+            payload.append((fn.__module__, fn.__name__, argtypes_of(args)))
+        except Exception:  # noqa: BLE001 -- an untypable value: leave that kernel to this process
+            continue
+    if not payload:
+        return None
+    try:
+        # the jobs go in a file, not down a pipe: writing them cannot wait on the child
+        with tempfile.NamedTemporaryFile("wb", prefix="worminator-compile-", suffix=".pkl", delete=False) as f:
+            pickle.dump(payload, f)
+        code = "import sys; from worminator.kernel_cache import _child_main; _child_main(sys.argv[1])"
+        proc = subprocess.Popen([sys.executable, "-c", code, f.name], stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except Exception:  # noqa: BLE001 -- no child: everything compiles here, as before
+        return None
+    return ChildCompile(proc, len(payload))
+
+
+def _child_main(jobs_path: str) -> None:
+    """The child of :func:`compile_in_child`: read the pickled jobs from ``jobs_path``
+    (then delete it), compile each (numba's ``cache=True`` writes it to disk)."""
+    import importlib
+    import os
+    import pickle
+
+    with open(jobs_path, "rb") as f:
+        jobs = pickle.load(f)
+    os.unlink(jobs_path)
+    for module, name, sig in jobs:
+        getattr(importlib.import_module(module), name).compile(sig)

@@ -87,3 +87,33 @@ def call_at(typingctx, kernel, address, args):
         return res
 
     return callee_sig.return_type(kernel, address, args), codegen
+
+
+@intrinsic
+def call_none_at(typingctx, address, args):
+    """``kernel(*args)`` for a kernel that returns None, through ``address = (pointer, tag)``
+    from :func:`address_of`: :func:`call_at` without the dispatcher. The caller's compile
+    then neither compiles nor loads the callee (its return type is known), so the two can
+    compile at the same time, in different processes, and a callee the run never reaches
+    never compiles (issue 10: the first run). The same intrinsic as
+    ``learning.episode_kernel``'s."""
+    if not isinstance(args, types.BaseTuple):
+        return None
+    want = tuple(canonical(t) for t in args.types)
+    tag = signature_tag(want)
+
+    def codegen(context, builder, sig, llargs):
+        addr, tup = llargs
+        ptr, got = builder.extract_value(addr, 0), builder.extract_value(addr, 1)
+        bad = builder.icmp_signed("!=", got, ir.Constant(got.type, tag))
+        with cgutils.if_unlikely(builder, bad):
+            context.call_conv.return_user_exc(builder, RuntimeError, ("call_none_at: address for another signature",))
+        vals = [context.cast(builder, builder.extract_value(tup, i), args.types[i], want[i]) for i in range(len(want))]
+        fnty = context.call_conv.get_function_type(types.none, want)
+        callee = _Callee(builder.inttoptr(ptr, fnty.as_pointer()), fnty)
+        status, _ = context.call_conv.call_function(builder, callee, types.none, want, vals)
+        with cgutils.if_unlikely(builder, status.is_error):
+            context.call_conv.return_status_propagate(builder, status)
+        return context.get_dummy_value()
+
+    return types.none(address, args), codegen

@@ -17,7 +17,8 @@ import pytest
 
 # Records the worminator dispatcher of every numba compile (one event per signature, nested
 # compiles included) while the default closed loop runs 60 s: long enough that its robots
-# tick together (the lane kernel in place) and apart (the per-instance kernel).
+# tick together and apart. All in this one process (WORMINATOR_COMPILE_CHILD=0: no child
+# compiling half of them, whose events this process would not see).
 CHILD = r"""
 import json
 from numba.core import event
@@ -45,7 +46,7 @@ print(json.dumps(compiled))
 
 @pytest.fixture(scope="module")
 def compiled(tmp_path_factory) -> Counter:
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path_factory.mktemp("numba-cache")))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path_factory.mktemp("numba-cache")), WORMINATOR_COMPILE_CHILD="0")
     proc = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr
     return Counter(json.loads(proc.stdout.strip().splitlines()[-1]))
@@ -59,15 +60,21 @@ def test_each_kernel_compiles_once(compiled):
     # design: records.as_args has one for SenseState and one for ActState)
     assert {name: n for name, n in compiled.items() if n > 1 and "<locals>" not in name} == {}
     assert compiled["worminator.loop.fused.run_periods"] == 1
-    assert compiled["worminator.models.busbice._block_ticks"] == 1
     assert compiled["worminator.models.busbice._run_busbice_range"] == 1
-    assert compiled["worminator.models.busbice._lanes_blocks"] == 1
     assert compiled["worminator.body.world.act_kernel"] == 1
 
 
 @pytest.mark.slow
+def test_ten_robots_never_compile_the_lane_kernel(compiled):
+    # a slice under fused.LANES_MIN_SLICE robots ticks every brain with the per-instance
+    # kernel, and run_periods calls the lane kernel by address only (call_none_at), so the
+    # default run compiles none of it (about a third of its compile before)
+    assert [name for name in compiled if name.endswith(("_lanes_blocks", "_block_ticks"))] == []
+
+
+@pytest.mark.slow
 def test_the_default_run_calls_its_kernels_by_address(compiled):
-    # run_periods calls the body and brain kernels through kernel_calls.call_at, so their
+    # run_periods calls the body and brain kernels through kernel_calls.call_none_at, so their
     # code is not compiled into it: the lane wrapper it used to inline is not compiled,
     # and the laser run compiles no generated run_periods_for variant
     assert "worminator.models.busbice.tick_lanes" not in compiled

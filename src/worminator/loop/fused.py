@@ -43,7 +43,7 @@ from worminator.body.motor_map import (
 from worminator.body.records import as_args
 from worminator.body.world import act_kernel, sense_kernel
 from worminator.engine.kernels import chosen_sets_csr
-from worminator.kernel_calls import address_of, call_at
+from worminator.kernel_calls import address_of, call_none_at
 from worminator.loop.trajectory import ACTION_CODE
 from worminator.models.busbice import _lanes_blocks, _run_busbice_range, n_lane_blocks
 
@@ -56,6 +56,14 @@ PER_INSTANCE_MAX = 8
 #: rather than on the ticking brains mapped onto lanes (about 53 us per 64 ticking brains:
 #: their columns are copied in and out).
 IN_PLACE_MIN_FRACTION = 0.35
+
+#: slices of fewer robots than this tick every brain with the per-instance kernel: the lane
+#: kernel is not called, so not compiled (about a third of a first run's compile, issue 10),
+#: and for so few brains it saves microseconds per period at most.
+LANES_MIN_SLICE = 16
+
+#: the (address, tag) passed for a callee that is not called (a small slice's lane kernel)
+NO_CALL = (0, 0)
 
 #: the trajectory columns run_periods writes, in the order of its ``out`` tuple.
 OUT_COLUMNS = ("x_m", "y_m", "heading_rad", "v_mps", "omega_radps", "touch", "ticked", "action", "motor_left",
@@ -172,7 +180,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
         # 1. sense
         for k in range(b):
             tk[k] = not busy[k]
-        call_at(sense_kernel, calls[0], (tk, buf) + as_args(sense_state))
+        call_none_at(calls[0], (tk, buf) + as_args(sense_state))
         # 2. the brains of the robots that sensed
         n_act = 0
         for k in range(b):
@@ -182,13 +190,13 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 lanes[n_act] = lo + k
                 choice[n_act] = fire_choice[k]
                 n_act += 1
-        if 0 < n_act < PER_INSTANCE_MAX:
+        if 0 < n_act and (n_act < PER_INSTANCE_MAX or calls[3][1] == NO_CALL[1]):
             for q in range(n_act):
                 r = lanes[q]
                 # robot r's electrode set at inst_ptr[r:r+2], the entries its kernel reads
                 n = chosen_sets_csr(fire_ptr, fire_cells, choice[q:q + 1], inst_ptr[r:r + 2], inst_cell)
-                call_at(_run_busbice_range, calls[2],
-                        (r, r + 1, acc, threshold, can_fire, out_ptr, out_post, weight, synchronous, left_cells,
+                call_none_at(calls[2],
+                         (r, r + 1, acc, threshold, can_fire, out_ptr, out_post, weight, synchronous, left_cells,
                          right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell[:n], z1, e, ev, e, ev,
                          headroom, e, e3, e3b, motor, overflow))
                 if overflow[r, 0] >= 0:
@@ -213,8 +221,8 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], inst_ptr[:n_act + 1], inst_cell)
                 state, columns, lane_active = accT[:, :], lanes[:n_act], active[:, :n_act]
             # busbice.tick_lanes' call of the lane kernel, through its address
-            call_at(_lanes_blocks, calls[3],
-                    (0, n_lane_blocks(n_lanes), state, columns, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
+            call_none_at(calls[3],
+                     (0, n_lane_blocks(n_lanes), state, columns, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
                      out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells, lane_active, z1, e,
                      inst_ptr[:n_lanes + 1], inst_cell[:n], z1, e, ev, e, ev, headroom, e, e3, e3b,
                      motor[:, :n_lanes], overflow))
@@ -237,9 +245,9 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
         for k in range(b):
             lf[k] = ml[k]
             rf[k] = mr[k]
-        call_at(act_kernel, calls[1], (lf, rf, tk, no, True, physics_dt) + as_args(act_state))
+        call_none_at(calls[1], (lf, rf, tk, no, True, physics_dt) + as_args(act_state))
         for _ in range(substeps - 1):
-            call_at(act_kernel, calls[1], (zeros, zeros, no, no, True, physics_dt) + as_args(act_state))
+            call_none_at(calls[1], (zeros, zeros, no, no, True, physics_dt) + as_args(act_state))
         # 4. the trajectory row
         row = t0 + p
         for k in range(b):
@@ -293,8 +301,15 @@ class Periods:
         self._calls: dict = {}
 
     def addresses(self, physics_dt, brain, sense_state, act_state, scratch) -> tuple:
-        """(sense, act, per-instance brain, lane brain) addresses for these arguments: the
-        values run_periods passes each kernel, as Python values or, for its views, types."""
+        """(sense, act, per-instance brain, lane brain) addresses for these arguments."""
+        return tuple(NO_CALL if k is None else address_of(k, a)
+                     for k, a in self.callees(physics_dt, brain, sense_state, act_state, scratch))
+
+    def callees(self, physics_dt, brain, sense_state, act_state, scratch) -> list:
+        """[(kernel, args)] of the (sense, act, per-instance brain, lane brain) calls: the
+        values run_periods passes each kernel, as Python values or, for its views, types
+        (what :func:`address_of` takes; the runner compiles some in a child process first).
+        The lane brain is (None, None) for a slice under LANES_MIN_SLICE robots (not called)."""
         (accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous,
          left_cells, right_cells, reset_cells, headroom, weight) = brain
         (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr,
@@ -302,16 +317,18 @@ class Periods:
         z1, e = np.zeros(2, np.int64), np.zeros(0, np.int64)
         ev = np.zeros(0, accT.dtype)
         e3, e3b = np.zeros((0, 0, 0), accT.dtype), np.zeros((0, 0, 0), np.bool_)
-        sense = address_of(self.sense, (tk, buf, *sense_state))
-        act = address_of(self.act, (lf, rf, tk, no, True, physics_dt, *act_state))
-        one = address_of(_run_busbice_range, (0, 1, _transposed(accT), threshold, can_fire, out_ptr, out_post, weight, synchronous,
-                                              left_cells, right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell,
-                                              z1, e, ev, e, ev, headroom, e, e3, e3b, motor, overflow))
-        lane = address_of(_lanes_blocks, (0, 1, _strided(accT), lanes, threshold, can_fire, in_ptr, in_pre, in_w,
-                                          in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
-                                          reset_cells, _strided(mask), z1, e, inst_ptr, inst_cell, z1, e, ev, e, ev,
-                                          headroom, e, e3, e3b, _strided(motor), overflow))
-        return sense, act, one, lane
+        sense = (self.sense, (tk, buf, *sense_state))
+        act = (self.act, (lf, rf, tk, no, True, physics_dt, *act_state))
+        one = (_run_busbice_range, (0, 1, _transposed(accT), threshold, can_fire, out_ptr, out_post, weight, synchronous,
+                                   left_cells, right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell,
+                                   z1, e, ev, e, ev, headroom, e, e3, e3b, motor, overflow))
+        lane = (_lanes_blocks, (0, 1, _strided(accT), lanes, threshold, can_fire, in_ptr, in_pre, in_w,
+                                in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
+                                reset_cells, _strided(mask), z1, e, inst_ptr, inst_cell, z1, e, ev, e, ev,
+                                headroom, e, e3, e3b, _strided(motor), overflow))
+        if tk.shape[0] < LANES_MIN_SLICE:
+            lane = (None, None)
+        return [sense, act, one, lane]
 
     def __call__(self, n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act_state, fire_ptr, fire_cells,
                  touch, out, scratch, fault, sensed):

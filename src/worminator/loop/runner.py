@@ -32,6 +32,7 @@ from worminator.connectome.readouts import no_readout_message
 from worminator.connectome.types import Connectome
 from worminator.engine import Network, Simulation, compile_network
 from worminator.errors import ConfigError
+from worminator.kernel_calls import address_of
 from worminator.loop import fused
 from worminator.loop.analogue import AnalogueInputs
 from worminator.loop.config import LoopConfig
@@ -104,6 +105,7 @@ class ClosedLoop:
         #: run() executes whole chunks of periods in compiled code where it can (the same
         #: result as step() by step(); :mod:`worminator.loop.fused`); False: step() by step().
         self.compiled_run = True
+        self._compiled_for: set[int] = set()  # period loops whose callees _compile_callees saw
         self.reset()
 
     # -- wiring ---------------------------------------------------------------------------
@@ -388,6 +390,9 @@ class ClosedLoop:
                  cells, self._touch[lo:hi], out, self._fused_scratch[c], self._fused_faults[c],
                  (w.fire_choice[lo:hi], self._touch_outcome, w.observed[lo:hi], traj.observed))
                 for c, (lo, hi) in enumerate(bounds)]
+        if id(run_periods) not in self._compiled_for:
+            self._compile_callees(run_periods, args[0])
+            self._compiled_for.add(id(run_periods))
         if k == 1:
             done = [run_periods(*args[0])]
         else:
@@ -409,6 +414,34 @@ class ClosedLoop:
         self.sim.tick += n
         for _ in range(n * self._substeps):  # one addition per act(), as step() adds: the same float
             w.time_s += self.physics_dt_s
+
+    def _compile_callees(self, periods: fused.Periods, args: tuple) -> None:
+        """Before the period loop's first call, where its kernels must compile (an empty
+        numba cache: a first run), compile them on both cores: a child process compiles the
+        period loop itself and the brain kernels into numba's disk cache
+        (:func:`kernel_cache.compile_in_child`) while this one compiles the sensing and
+        acting kernels; then it waits, and the loop's first call loads the child's kernels.
+        The loop calls its callees by address (``kernel_calls.call_none_at``), so it
+        compiles without them. Same machine code as compiling all here, so the same
+        results; where no child can run, this does nothing and all compiles here."""
+        physics_dt, brain, sense_state, act_state, scratch = args[4], args[5], args[6], args[7], args[12]
+        sense, act, one, lane = periods.callees(physics_dt, brain, sense_state, act_state, scratch)
+        loop = (periods.kernel, (*args, ((0, 1),) * 4))  # the addresses' values differ, not their types
+        kernels = [k for k, _ in (sense, act, one, lane, loop) if k is not None]
+        if not kernel_cache.is_cold(kernels):
+            return
+        # a split of about equal compile seconds: the acting kernel (motor programs,
+        # kinematics, contact) is the largest; the lane kernel, when called, the next
+        if lane[0] is not None:
+            here, there = [act, sense, one], [loop, lane]
+        else:
+            here, there = [act, sense], [loop, one]
+        child = kernel_cache.compile_in_child(there)
+        if child is None:
+            return
+        for kernel, kernel_args in here:
+            address_of(kernel, kernel_args)
+        child.wait()
 
     def describe(self) -> dict:
         """The run's full configuration: the LoopConfig plus the network's perturbations."""
