@@ -10,8 +10,10 @@ repeat gives the same numbers (only the time varies with the machine's load).
 
     python benchmarks/learn_chemotaxis.py [--spec PRESET|FILE] [--generations N] [--population P] [--workers K] [--json out.json]
 
-``--spec chemotaxis-graded`` is the graded set-up (docs/learning.md, "Target and
-measurement"); the default, ``chemotaxis``, the first preset.
+The default, ``chemotaxis-steer``, is the set-up that meets the target (docs/learning.md,
+"Target and measurement": the steer motor law, the food derivative injected, 46 per-cell
+gains); ``--spec chemotaxis-graded`` the graded set-up before it, ``--spec chemotaxis`` the
+first preset.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ TARGET_WALL_S = 600.0
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--spec", default="chemotaxis", help="task preset or file (default chemotaxis)")
+    ap.add_argument("--spec", default="chemotaxis-steer", help="task preset or file (default chemotaxis-steer)")
     ap.add_argument("--generations", type=int, default=None, help="total generations (default: the spec's)")
     ap.add_argument("--population", type=int, default=None, help="candidates per generation (default: the spec's)")
     ap.add_argument("--workers", type=int, default=0, help="Ray workers (default: one process)")

@@ -12,7 +12,7 @@ from worminator.connectome import load
 from worminator.errors import ConfigError
 from worminator.learning.controls import ControlsReport, main, run_controls, start_networks
 from worminator.learning.evaluate import evaluate
-from worminator.learning.klinotaxis import evaluate_klinotaxis
+from worminator.learning.klinotaxis import TurnWhenFalling, evaluate_klinotaxis
 from worminator.learning.params import ParameterSpace
 from worminator.learning.tasks import OptimiserSpec, load_task
 
@@ -51,12 +51,14 @@ def test_reference_points_are_the_unmodified_connectome_and_klinotaxis(report, s
     task, worm, space = small
     _, rep = report
     labels = [r.label for r in rep.references]
-    assert labels == ["unmodified connectome", "klinotaxis controller"]
+    assert labels == ["unmodified connectome", "klinotaxis controller", "turn-when-falling controller"]
     unmod = evaluate(task, worm, space, space.x0()[None], task.heldout_starts)
     assert rep.references[0].heldout == pytest.approx(float(unmod.mean()[0]))
     assert rep.network("connectome").initial_heldout == pytest.approx(float(unmod.mean()[0]))
     kl = evaluate_klinotaxis(task, task.train_starts)
     assert rep.references[1].train == pytest.approx(float(kl.mean()[0]))
+    tw = evaluate_klinotaxis(task, task.heldout_starts, TurnWhenFalling())
+    assert rep.references[2].heldout_ci == pytest.approx(float(tw.chemotaxis_index()[0]))
 
 
 def test_controls_start_from_other_networks(report):

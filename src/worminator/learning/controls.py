@@ -352,7 +352,7 @@ def run_controls(task, connectome: Connectome, space, budget: int | None, n_cont
     with a line per finished start network.
     """
     from worminator.learning.evaluate import evaluate
-    from worminator.learning.klinotaxis import evaluate_klinotaxis
+    from worminator.learning.klinotaxis import TurnWhenFalling, evaluate_klinotaxis
     from worminator.learning.optimise import learn
 
     t_start = time.perf_counter()
@@ -392,6 +392,12 @@ def run_controls(task, connectome: Connectome, space, budget: int | None, n_cont
         k_train, k_held = evaluate_klinotaxis(task, task.train_starts), evaluate_klinotaxis(task, heldout)
         refs.append(Reference("klinotaxis controller", float(k_train.mean()[0]), float(k_train.chemotaxis_index()[0]),
                               float(k_held.mean()[0]), float(k_held.chemotaxis_index()[0])))
+        # the strategy a constant-speed steering body lets a network express (klinotaxis.TurnWhenFalling)
+        t_train = evaluate_klinotaxis(task, task.train_starts, TurnWhenFalling())
+        t_held = evaluate_klinotaxis(task, heldout, TurnWhenFalling())
+        refs.append(Reference("turn-when-falling controller", float(t_train.mean()[0]),
+                              float(t_train.chemotaxis_index()[0]), float(t_held.mean()[0]),
+                              float(t_held.chemotaxis_index()[0])))
     except ConfigError as exc:  # a world without food: no klinotaxis reference, said in the report
         if progress is not None:
             progress(f"klinotaxis reference skipped: {exc}")
