@@ -17,14 +17,10 @@ def worm():
 
 
 def _scalar_tick(brain, acc, active, fire_sets, choice):
-    """One tick of the per-instance kernel on (B, N) state ``acc``, in place; motor (B, 2)."""
-    B, N = acc.shape
-    motor = np.zeros((B, 2), np.int64)
-    tick_population(acc, brain.cand, brain.weight, brain.threshold, brain.can_fire, brain.network.indptr,
-                    brain.network.post, brain.synchronous, brain.left, brain.right, brain.reset_cells,
-                    active, fire_sets[0], fire_sets[1], choice, np.zeros((B, N), np.bool_),
-                    np.zeros((B, N), np.int64), np.zeros((B, N), np.bool_), np.zeros((B, N), np.int64), motor)
-    return motor
+    """One tick of busbice's per-instance kernel on (B, N) state ``acc``, in place; motor (B, 2)."""
+    return tick_population(acc, brain.cand, brain.weight, brain.threshold, brain.can_fire, brain.network.indptr,
+                           brain.network.post, brain.synchronous, brain.left, brain.right, brain.reset_cells,
+                           active, fire_sets[0], fire_sets[1], choice)
 
 
 @pytest.mark.parametrize("threads", [False, True])

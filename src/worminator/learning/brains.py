@@ -3,20 +3,21 @@
 The engine's :class:`~worminator.engine.Simulation` runs B instances of one Network (one
 weight set); a generation of learning needs C weight sets at once. :class:`PopulationBrain`
 holds (C, E) integer weights in the engine's CSR edge order and ticks all B = sum of
-robots instances in one numba kernel (parallel over instances), instance b reading the
-weights of candidate ``cand[b]``. The rule is busbice's per-instance kernel
-(:func:`worminator.models.busbice._run_busbice_range`) for one closed-loop tick, line for
-line: fired cells (|a| > threshold, muscles never), the electrode set delivering to cells
-that did not fire, fired cells restarting from zero and delivering their weights (in file
-order a fired target keeps only input from later cells), then the motor readout and reset.
-tests/learning/test_learning_evaluate.py checks it against ClosedLoop runs of each
-candidate's learned network, robot pose for robot pose.
+robots instances at once, instance b reading the weights of candidate ``cand[b]``. The
+instances of a candidate run as SIMD lanes (:func:`tick_lanes`: one weight read for all
+its starts). The rule is busbice's for one closed-loop tick: fired cells (|a| > threshold,
+muscles never), the electrode set delivering to cells that did not fire, fired cells
+restarting from zero and delivering their weights (in file order a fired target keeps only
+input from later cells), then the motor readout and reset. tests/learning checks the lane
+kernel tick by tick against busbice's own per-instance kernel (:func:`tick_population`
+calls :func:`worminator.models.busbice._run_busbice_range`), and whole episodes against
+ClosedLoop runs of each candidate's learned network, robot pose for robot pose.
 
 Why this and not the alternatives: per-instance weights inside the engine's lane kernel
 would touch the hand-tuned SIMD kernels that the golden traces guard, for a path a
 closed loop never takes; a block-diagonal network of C copies would make every instance
-C times wider and couple C robots to one brain row. This kernel is ~50 lines, costs only
-what fires (busbice is event-driven), and the body stays the body's batched World.
+C times wider and couple C robots to one brain row. The lane kernel costs only what
+fires (busbice is event-driven), and the body stays the body's batched World.
 """
 
 from __future__ import annotations
@@ -30,8 +31,9 @@ from numba.extending import intrinsic
 
 from worminator.connectome.types import Connectome
 from worminator.engine import compile_network
+from worminator.engine.kernels import chosen_sets_csr
 from worminator.errors import ConfigError
-from worminator.models.busbice import BusbiceModel
+from worminator.models.busbice import BusbiceModel, _run_busbice_range
 from worminator.models.simd import row_ptr, splat, vload, vstore
 
 #: below this many active instances a tick runs on the calling thread: starting threads
@@ -39,93 +41,33 @@ from worminator.models.simd import row_ptr, splat, vload, vstore
 PARALLEL_MIN_ACTIVE = 512
 
 
-@nb.njit(cache=True, boundscheck=False, inline="always")
-def _tick_one(b, acc, cand, weight, threshold, can_fire, indptr, post, synchronous, left, right, reset_cells,
-              active, set_ptr, set_cells, choice, fired, fired_list, mark, stim_list, motor):
-    """Instance b's tick (see :func:`tick_population`)."""
-    n_cells = acc.shape[1]
-    motor[b, 0] = 0
-    motor[b, 1] = 0
-    if not active[b]:
-        return
-    a = acc[b]
-    w = weight[cand[b]]
-    f = fired[b]
-    fl = fired_list[b]
-    n_fired = 0
-    for i in range(n_cells):
-        v = a[i]
-        av = v if v >= 0 else -v
-        fi = can_fire[i] and av > threshold[i]
-        f[i] = fi
-        if fi:
-            fl[n_fired] = i
-            n_fired += 1
-    # the electrode set (each cell once) delivers to cells that did not fire
-    k = choice[b]
-    if k >= 0:
-        mk = mark[b]
-        sl = stim_list[b]
-        n_stim = 0
-        for q in range(set_ptr[k], set_ptr[k + 1]):
-            s = set_cells[q]
-            if not mk[s]:
-                mk[s] = True
-                sl[n_stim] = s
-                n_stim += 1
-        for q in range(n_stim):
-            s = sl[q]
-            mk[s] = False
-            for e in range(indptr[s], indptr[s + 1]):
-                i = post[e]
-                if not f[i]:
-                    a[i] += w[e]
-    # fired cells restart from zero, then deliver; in file order a fired target keeps only
-    # what comes from cells later in the sweep
-    for q in range(n_fired):
-        a[fl[q]] = 0
-    for q in range(n_fired):
-        j = fl[q]
-        for e in range(indptr[j], indptr[j + 1]):
-            i = post[e]
-            if synchronous or (not f[i]) or j > i:
-                a[i] += w[e]
-    total_l = 0
-    total_r = 0
-    for q in range(left.shape[0]):
-        total_l += a[left[q]]
-    for q in range(right.shape[0]):
-        total_r += a[right[q]]
-    for q in range(reset_cells.shape[0]):
-        a[reset_cells[q]] = 0
-    motor[b, 0] = total_l
-    motor[b, 1] = total_r
-
-
-@nb.njit(cache=True, boundscheck=False)
 def tick_population(acc, cand, weight, threshold, can_fire, indptr, post, synchronous, left, right, reset_cells,
-                    active, set_ptr, set_cells, choice, fired, fired_list, mark, stim_list, motor):
-    """One tick of every active instance; inactive ones keep their state and read 0, 0.
+                    active, set_ptr, set_cells, choice) -> np.ndarray:
+    """The reference the lane kernel is tested against: one tick of every active instance by
+    busbice's own per-instance kernel (:func:`worminator.models.busbice._run_busbice_range`,
+    the engine's), instance b with the weights of candidate cand[b]; inactive ones keep
+    their state and read 0, 0. Slow (one kernel call per instance): for tests.
 
-    acc (B, N) int64 in place; cand (B,) candidate of each instance; weight (C, E) int64 in
-    CSR order (indptr (N+1,), post (E,)); threshold (N,), can_fire (N,); left/right/
-    reset_cells: the motor readout; active (B,) bool; set_ptr/set_cells: electrode sets
-    (CSR), choice (B,) the set each instance fires (-1 none); fired/mark (B, N) bool and
-    fired_list/stim_list (B, N) int64 scratch; motor (B, 2) int64 out: L and R.
+    acc (B, N) int64 in place; cand (B,); weight (C, E) int64 in CSR order (indptr (N+1,),
+    post (E,)); threshold (N,), can_fire (N,); left/right/reset_cells: the motor readout;
+    active (B,) bool; set_ptr/set_cells: electrode sets (CSR), choice (B,) the set each
+    instance fires (-1 none; a cell named twice in a set counts once). Returns motor (B, 2)
+    int64: L and R.
     """
-    for b in range(acc.shape[0]):
-        _tick_one(b, acc, cand, weight, threshold, can_fire, indptr, post, synchronous, left, right, reset_cells,
-                  active, set_ptr, set_cells, choice, fired, fired_list, mark, stim_list, motor)
-
-
-@nb.njit(cache=True, boundscheck=False, parallel=True)
-def tick_population_parallel(acc, cand, weight, threshold, can_fire, indptr, post, synchronous, left, right,
-                             reset_cells, active, set_ptr, set_cells, choice, fired, fired_list, mark, stim_list,
-                             motor):
-    """:func:`tick_population` with the instances spread over numba's threads."""
-    for b in nb.prange(acc.shape[0]):
-        _tick_one(b, acc, cand, weight, threshold, can_fire, indptr, post, synchronous, left, right, reset_cells,
-                  active, set_ptr, set_cells, choice, fired, fired_list, mark, stim_list, motor)
+    B = acc.shape[0]
+    chosen = np.where(active, choice, -1).astype(np.int64)
+    inst_ptr = np.zeros(B + 1, np.int64)
+    inst_cell = np.zeros(max(int(np.diff(set_ptr)[chosen[chosen >= 0]].sum()), 1), np.int64)
+    chosen_sets_csr(set_ptr, set_cells, chosen, inst_ptr, inst_cell)  # this tick's sets per instance
+    none, none2 = np.zeros(0, np.int64), np.zeros(2, np.int64)
+    motor = np.zeros((1, B, 2), np.int64)
+    overflow = np.zeros((B, 3), np.int64)
+    for b in range(B):
+        _run_busbice_range(b, b + 1, acc, threshold, can_fire, indptr, post, np.ascontiguousarray(weight[cand[b]]),
+                           synchronous, left, right, reset_cells, active[None, :], none2, none, inst_ptr, inst_cell,
+                           none2, none, none, none, none, np.iinfo(np.int64).max, none, np.zeros((0, 0, 0), np.int64),
+                           np.zeros((0, 0, 0), np.bool_), motor, overflow)
+    return motor[0]
 
 
 #: instances of one candidate ticked together as SIMD lanes: they share every weight read
@@ -408,18 +350,26 @@ def lane_blocks(cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             np.array(blocks_i, np.int64).reshape(-1, LANES))
 
 
+def brain_network(connectome: Connectome, *, order: str = "file", readout: str = "auto"):
+    """The busbice Network a :class:`PopulationBrain` over ``connectome`` ticks (its wiring,
+    thresholds and readout; the weights are the candidates'): compile it once and pass it
+    as ``network=`` to brains over the same connectome, order and readout."""
+    return compile_network(connectome, BusbiceModel(order=order), order=order, readout=readout)
+
+
 class PopulationBrain:
     """B busbice brains over one connectome's wiring, instance b with weights of candidate cand[b].
 
     connectome: the wiring (its weights are replaced per candidate); weights (C, n_edges):
     each candidate's connectome-order edge weights (integers); cand (B,): each instance's
     candidate; order / readout: as ``compile_network`` takes them (the readout must be
-    busbice's muscle accumulators, read then reset).
+    busbice's muscle accumulators, read then reset); network: :func:`brain_network` of the
+    same connectome, order and readout, when already compiled.
     """
 
     def __init__(self, connectome: Connectome, weights: np.ndarray, cand: np.ndarray, *, order: str = "file",
-                 readout: str = "auto") -> None:
-        net = compile_network(connectome, BusbiceModel(order=order), order=order, readout=readout)
+                 readout: str = "auto", network=None) -> None:
+        net = brain_network(connectome, order=order, readout=readout) if network is None else network
         ro = net.readout
         if ro is None:
             raise ConfigError(f"learning: connectome {connectome.name or connectome.source!r} has no motor readout "
@@ -502,6 +452,30 @@ class PopulationBrain:
             self._allocate(np.int64, self.state.shape[:2], self.state)
         self.state[self._block_of, :, self._lane_of] = value
 
+    def reserve(self, n_ticks: int) -> int:
+        """Count the next ticks into the accumulators' bound and return how many of n_ticks
+        (at least 1) may run in the state's dtype before it must widen; widens to int64
+        first where not even one could run in int32. A caller ticking the brain itself
+        (:func:`worminator.learning.episode_kernel.run_episode`) runs that many, then asks again."""
+        if self.state.dtype != np.int64 and self._bound + self._per_tick > self._headroom:
+            self._allocate(np.int64, self.state.shape[:2], self.state)
+        n = int(n_ticks)
+        if self.state.dtype != np.int64 and self._per_tick:
+            n = min(n, (self._headroom - self._bound) // self._per_tick)
+        self._bound += n * self._per_tick
+        return n
+
+    def lane_args(self, fire_sets: tuple[np.ndarray, np.ndarray]) -> tuple:
+        """:func:`tick_lanes`' arguments but ``active`` and ``choice`` (which follow
+        ``reset_cells`` and ``set_cells``), the current state and scratch: what
+        :func:`~worminator.learning.episode_kernel.run_episode` takes as ``brain``. Ask
+        again after :meth:`reserve` (the state may have widened)."""
+        ptr, cells = fire_sets
+        return (self.state, self.block_cand, self.lane_inst, self._lane_weight, self.threshold, self._fireable,
+                self.network.indptr, self._lane_post, self.synchronous, self.left, self.right, self.reset_cells,
+                ptr, cells, self._fmask, self._smask, self._union, self._mark, self._stim_list, self._scratch,
+                self.motor)
+
     @property
     def n_instances(self) -> int:
         return int(self.cand.size)
@@ -525,9 +499,7 @@ class PopulationBrain:
         many = (nb.get_num_threads() > 1 and np.count_nonzero(active) >= PARALLEL_MIN_ACTIVE if parallel is None
                 else parallel)
         kernel = tick_lanes_parallel if many else tick_lanes
-        if self.state.dtype != np.int64 and self._bound + self._per_tick > self._headroom:
-            self._allocate(np.int64, self.state.shape[:2], self.state)
-        self._bound += self._per_tick
+        self.reserve(1)
         kernel(self.state, self.block_cand, self.lane_inst, self._lane_weight, self.threshold, self._fireable,
                self.network.indptr, self._lane_post, self.synchronous, self.left, self.right, self.reset_cells,
                active, ptr, cells, np.ascontiguousarray(choice, np.int64), self._fmask, self._smask,
@@ -546,5 +518,4 @@ def _guard_kernel_cache() -> None:
 
 _guard_kernel_cache()
 
-__all__ = ["LANES", "PopulationBrain", "lane_blocks", "tick_lanes", "tick_lanes_parallel", "tick_population",
-           "tick_population_parallel"]
+__all__ = ["LANES", "PopulationBrain", "brain_network", "lane_blocks", "tick_lanes", "tick_lanes_parallel", "tick_population"]

@@ -43,12 +43,15 @@ import numba as nb
 import numpy as np
 
 from worminator.body.arena import Arena, load_arena
-from worminator.body.motor_map import KIND_BUSBICE
+from worminator.body.motor_map import KIND_BUSBICE, load_motor_map
+from worminator.body.robots import load_robot
+from worminator.body.scanner import load_scanner
+from worminator.body.sensor_map import load_sensor_map
 from worminator.body.streams import make_streams
 from worminator.body.world import World
 from worminator.connectome.types import Connectome
 from worminator.errors import ConfigError
-from worminator.learning.brains import PopulationBrain
+from worminator.learning.brains import PopulationBrain, brain_network
 from worminator.learning.params import ParameterSpace
 from worminator.learning.tasks import Start, Task
 from worminator.loop.trajectory import ACTION_CODE
@@ -147,10 +150,13 @@ def evaluate(task: Task, connectome: Connectome, space: ParameterSpace, X, start
 
 
 def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tuple[Start, ...], *,
-            threads: int | None = None) -> dict[str, np.ndarray]:
+            threads: int | None = None, compiled: bool | None = None) -> dict[str, np.ndarray]:
     """The measures (name -> (C, S)) of candidates with edge weights (C, n_edges) from
     ``starts``: C x S robots in one batch (see the module docstring), stepped in ``threads``
-    slices (default :func:`rollout_threads`; at most one per candidate)."""
+    slices (default :func:`rollout_threads`; at most one per candidate). compiled: each
+    world's episode as one call of :func:`~worminator.learning.episode_kernel.run_episode`
+    (default: unless the sensor map has inject / clamp bindings, which only the period by
+    period loop applies); False: period by period from Python. The measures are the same."""
     C, S = weights.shape[0], len(starts)
     # rows grouped by food position (one World each); within a group, candidate-major
     groups: dict[tuple | None, list[int]] = {}
@@ -159,8 +165,16 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     # the robots run in independent slices (candidates split evenly), one thread each: a
     # slice's brains and bodies step its whole episode with no per-tick barrier between
     # threads (numba's per-tick threads were 2.5x slower than one thread on a loaded machine)
-    n_slices = rollout_threads(C * S) if threads is None else max(1, int(threads))
+    if compiled is None:
+        compiled = not load_sensor_map(task.sensor_map).analogue
+    n_slices = rollout_threads(C * S, compiled=compiled) if threads is None else max(1, int(threads))
     parts = [p for p in np.array_split(np.arange(C), n_slices) if p.size]
+    # the body's components loaded once (each World would parse their files again)
+    try:
+        body = {"robot": load_robot(task.robot), "scanner": load_scanner(task.scanner),
+                "sensor_map": load_sensor_map(task.sensor_map), "motor_map": load_motor_map(task.motor_map)}
+    except ConfigError as exc:
+        raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) body: {exc}") from None
     arenas = {}
     for food, ss in groups.items():
         arenas[food] = arena = world_arena(task, food)
@@ -180,9 +194,7 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
             cc, sidx = cc.ravel(), sidx.ravel()
             n = cc.size
             try:
-                w = World(n, arena=arenas[food], robot=task.robot, scanner=task.scanner,
-                          sensor_map=task.sensor_map, motor_map=task.motor_map, contact=task.contact,
-                          x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
+                w = World(n, arena=arenas[food], **body, contact=task.contact, x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
                           heading_rad=np.array([starts[s].heading_rad for s in sidx]))
             except ConfigError as exc:
                 raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: {exc}") from None
@@ -206,17 +218,20 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     contact = np.zeros((n_ticks, B), bool)
     touch = np.zeros((n_ticks, B), bool)
     backward = np.zeros((n_ticks, B), bool)
-    brains = []
-    for w0, w1 in slices:
-        a, b = spans[w0][0], spans[w1 - 1][1]
-        brains.append(PopulationBrain(connectome, weights, row_c[a:b], order=task.order, readout=task.readout))
+    # one brain per world (its robots' instances in its rows' order): a world's episode is
+    # one unit of work, its robots independent of every other world's
+    network = brain_network(connectome, order=task.order, readout=task.readout)
+    brains = [PopulationBrain(connectome, weights, row_c[a:b], order=task.order, readout=task.readout,
+                              network=network) for a, b in spans]
 
     def run_slice(k: int) -> None:
-        w0, w1 = slices[k]
-        a, b = spans[w0][0], spans[w1 - 1][1]
-        local = [(lo - a, hi - a) for lo, hi in spans[w0:w1]]
-        _step_episode(task, worlds[w0:w1], local, brains[k], n_ticks, brain_dt_s, xs[:, a:b], ys[:, a:b],
-                      contact[:, a:b], touch[:, a:b], backward[:, a:b])
+        for q in range(*slices[k]):
+            a, b = spans[q]
+            rec = (xs[:, a:b], ys[:, a:b], contact[:, a:b], touch[:, a:b], backward[:, a:b])
+            if compiled:
+                _run_compiled(worlds[q], brains[q], n_ticks, brain_dt_s, *rec)
+            else:
+                _step_episode(task, [worlds[q]], [(0, b - a)], brains[q], n_ticks, brain_dt_s, *rec)
 
     if len(slices) == 1:
         run_slice(0)
@@ -233,17 +248,55 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     return out
 
 
-def rollout_threads(n_robots: int) -> int:
+def rollout_threads(n_robots: int, *, compiled: bool = True) -> int:
     """How many slices (threads) a rollout of n_robots runs in: numba's thread count
-    (``NUMBA_NUM_THREADS``), one per ROBOTS_PER_THREAD robots at most, and one more than
-    the cores the load average leaves idle. Threads only pay on idle cores: the slices hand
-    the GIL to each other between kernels, and on a machine loaded past its cores each
-    hand-over waits for the scheduler (2 slices measured 1.5x slower than 1 at load 3.7 on
-    2 cores). The results are the same however many slices run (each robot's episode is
-    its own)."""
+    (``NUMBA_NUM_THREADS``), one per ROBOTS_PER_THREAD robots at most. Compiled episodes
+    (one GIL-free call per world) take them all. The period-by-period loop takes at most
+    one more than the cores the load average leaves idle: its slices hand the GIL to each
+    other between kernels, and on a machine loaded past its cores each hand-over waits for
+    the scheduler (2 slices measured 1.5x slower than 1 at load 3.7 on 2 cores). The
+    results are the same however many slices run (each robot's episode is its own)."""
+    most = max(1, min(nb.get_num_threads(), n_robots // ROBOTS_PER_THREAD))
+    if compiled:
+        return most
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     idle = cores - (os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0)
-    return max(1, min(nb.get_num_threads(), n_robots // ROBOTS_PER_THREAD, 1 + int(max(idle, 0.0))))
+    return max(1, min(most, 1 + int(max(idle, 0.0))))
+
+
+def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: float, xs, ys, contact, touch,
+                  backward) -> None:
+    """One world's episode (its b robots, brain instance k = robot k) in compiled calls of
+    :func:`~worminator.learning.episode_kernel.run_episode` (one, unless the brain's state
+    must widen on the way), recording as :func:`_step_episode` does: xs, ys (n_ticks + 1, b),
+    contact, touch, backward (n_ticks, b), in place."""
+    from worminator.kernel_calls import address_of
+    from worminator.learning.brains import tick_lanes
+    from worminator.learning.episode_kernel import run_episode
+
+    b = world.n_robots
+    smap = world.sensor_map
+    fire_sets = brain.fire_sets(smap)
+    xs[0], ys[0] = world.x_m, world.y_m
+    sense_state, act_state = world.sense_state(), world.act_state()
+    ticked, no_pause = np.zeros(b, np.bool_), np.zeros(b, np.bool_)
+    left, right = np.zeros(b), np.zeros(b)
+    scratch = (np.empty(world.beam_buffer_size), ticked, no_pause, left, right, np.zeros(b, np.bool_))
+    choice = world.fire_choice  # the sense kernel writes each robot's electrode set here
+    touch_outcome = 0 if smap.n_rules else -2
+    busbice_motor = world.motor.kind == KIND_BUSBICE
+    sense = address_of(world.sense_entry, (ticked, scratch[0], *sense_state))
+    act = address_of(world.act_entry, (left, right, ticked, no_pause, True, float(dt_s), *act_state))
+    t = 0
+    while t < n_ticks:
+        n = brain.reserve(n_ticks - t)
+        args = brain.lane_args(fire_sets)  # (the state may have widened: its dtype picks the brain's code)
+        lanes = address_of(tick_lanes, (*args[:12], ticked, *args[12:14], choice, *args[14:]))
+        run_episode(t, t + n, float(dt_s), busbice_motor, touch_outcome, args, choice, sense_state, act_state,
+                    scratch, (xs, ys, contact, touch, backward), (sense, lanes, act))
+        t += n
+    for _ in range(n_ticks):  # as World.act keeps it, one period at a time
+        world.time_s += dt_s
 
 
 def _step_episode(task, worlds, spans, brain, n_ticks, brain_dt_s, xs, ys, contact, touch, backward) -> None:
