@@ -443,6 +443,20 @@ def trajectory_figure_job(spec: ExperimentSpec, name: str, trajs: dict[str, Any]
     return _trajectory_job(spec, f, trajs, ArenaOutline.of(arena) if arena is not None else None, folder)
 
 
+def trajectory_frame_job(spec: ExperimentSpec, name: str, folder: Path):
+    """The FigureJob that builds and lays out the trajectory-panel figure ``name`` before its
+    runs are done (``plots.experiments.prepare_trajectory_panels``): the later
+    :func:`trajectory_figure_job` of that figure then only adds the paths and saves."""
+    from worminator.plots.experiments import ArenaOutline
+    from worminator.plots.worker import FigureJob
+
+    f = next(f for f in (list(spec.figures) or _default_figures(spec)) if f.name == name)
+    arena = _arena(spec)
+    outline = ArenaOutline.of(arena) if arena is not None else None
+    return FigureJob("prepare_trajectory_panels", ([spec.condition(n).title for n in f.conditions], outline,
+                                                   folder / f.name), {"title": f.title or None, "ncols": f.columns})
+
+
 def _trajectory_job(spec: ExperimentSpec, f: FigureSpec, trajs: dict[str, Any], outline, folder: Path):
     from worminator.plots.experiments import PanelPaths
     from worminator.plots.worker import FigureJob

@@ -437,6 +437,13 @@ class _EarlyFigures:
         self.waiting = {name: conds for name, conds in trajectory_figures(spec).items()
                         if all(todo_of.get(c) == self.expected[c] for c in conds)}
         self.trajs: dict[str, dict[int, Any]] = {}  # condition -> replicate -> Trajectories
+        # each figure's axes, arena, ticks, titles and layout (about half its cost) need no
+        # run: the worker makes them now (after its start-up, during the preflight and the
+        # first runs), and the job sent when the runs are done only adds the paths
+        from worminator.experiments.analysis import trajectory_frame_job
+
+        for name in self.waiting:
+            figure_worker.render([trajectory_frame_job(spec, name, out / "figures")])
 
     def add(self, run: RunSpec, traj) -> None:
         if not any(run.condition in conds for conds in self.waiting.values()):

@@ -13,6 +13,10 @@ from worminator.plots.trajectories import _pyplot
 #: raster resolution of the PNG files (the SVG files are vector). Figures are made at this
 #: dpi too, so the layout pass and the PNG draw share one renderer and its text metrics.
 SAVE_DPI = 120
+#: zlib level 1 for the PNG files rather than PIL's default 6: the same pixels, files about
+#: 10 % larger, encoded in about half the time (the last figures' encoding is on the
+#: experiment's critical path, after its last run)
+PNG_OPTIONS = {"pil_kwargs": {"compress_level": 1}}
 #: axes titles at a fixed height (axes fraction; the title pad above it) rather than matplotlib's
 #: automatic one, which lays out the y tick labels of every titled axes again in every draw only
 #: to dodge tick labels at the top and offset texts, neither of which these figures have
@@ -130,6 +134,66 @@ def plot_radial(edges_m: np.ndarray, conditions: Sequence[tuple[str, np.ndarray]
     return _save(fig, path_stem)
 
 
+#: trajectory-panel figures built and laid out before their runs were done
+#: (:func:`prepare_trajectory_panels`), waiting for their paths: frame key -> (figure, axes)
+_FRAMES: dict[tuple, tuple] = {}
+
+
+def _frame_key(titles: Sequence[str], arena, path_stem, title: str | None, ncols: int) -> tuple:
+    """Everything a panel figure's frame (axes, arena, ticks, titles, layout) depends on."""
+    walls = None
+    if arena is not None:
+        outline = ArenaOutline.of(arena)
+        walls = (outline.circles.tobytes(), outline.segments.tobytes(), outline.bounds)
+    return str(Path(path_stem)), tuple(titles), title, int(ncols), walls
+
+
+def prepare_trajectory_panels(titles: Sequence[str], arena, path_stem: str | Path, *, title: str | None = None,
+                              ncols: int = 2) -> list[Path]:
+    """Build :func:`plot_trajectory_panels`'s figure without its paths and solve its layout
+    now, while the runs that it draws are still going on: the axes, the arena, the ticks,
+    the titles and the constrained layout (about half of the figure's cost) depend on the
+    arena and the titles only (the paths are clipped to the axes, which the layout leaves
+    out). The :func:`plot_trajectory_panels` call with the same titles, arena, stem, title
+    and ncols then only adds the paths and saves; the same files as without. Writes nothing."""
+    key = _frame_key(titles, arena, path_stem, title, ncols)
+    _FRAMES[key] = _panel_frame(titles, arena, title, ncols)
+    return []
+
+
+def _panel_frame(titles: Sequence[str], arena, title: str | None, ncols: int):
+    """(figure, axes) of a trajectory-panel figure: everything but the paths, layout solved."""
+    from matplotlib.ticker import MaxNLocator
+
+    from worminator.plots.trajectories import draw_arena
+
+    plt = _pyplot()
+    n = len(titles)
+    ncols = max(1, min(ncols, n))
+    nrows = int(np.ceil(n / ncols))
+    # Every panel shows the same arena: shared axes, tick labels on the outer panels only and
+    # at most 5 ticks per axis (the text layout of tick labels is most of a figure's cost).
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 4.6 * nrows + (0.4 if title else 0)),
+                             squeeze=False, sharex=True, sharey=True, layout="constrained", dpi=SAVE_DPI)
+    for k, (ax, panel_title) in enumerate(zip(axes.flat, titles, strict=False)):
+        draw_arena(ax, arena)  # sets the limits: the paths added later leave them as they are
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+        ax.yaxis.set_major_locator(MaxNLocator(5))
+        bottom = k + ncols >= n  # no panel below this one
+        ax.tick_params(labelbottom=bottom, labelleft=k % ncols == 0)
+        ax.set_title(panel_title, y=TITLE_Y)
+        if bottom:
+            ax.set_xlabel("x (m)")
+        if k % ncols == 0:
+            ax.set_ylabel("y (m)")
+    for ax in list(axes.flat)[n:]:
+        ax.axis("off")
+    if title:
+        fig.suptitle(title)
+    _solve_layout(fig)
+    return fig, axes
+
+
 def plot_trajectory_panels(panels: Sequence[tuple[str, object]], arena, path_stem: str | Path, *,
                            title: str | None = None, ncols: int = 2, contacts: bool = True) -> list[Path]:
     """The paper's Figure 2 layout: one panel per condition, every robot's path in the arena.
@@ -137,28 +201,18 @@ def plot_trajectory_panels(panels: Sequence[tuple[str, object]], arena, path_ste
     panels: (title, Trajectories or PanelPaths). Each robot has its own colour; the start is a black
     cross; with ``contacts`` each barrier contact (touch onset) is a dot. Lighter than
     :func:`worminator.plots.trajectories.plot_panels` for long runs: one line collection per
-    panel and one dot per contact rather than per touching tick.
+    panel and one dot per contact rather than per touching tick. A frame made by
+    :func:`prepare_trajectory_panels` with the same titles, arena, stem, title and ncols is
+    used (once) rather than built here.
     """
     from matplotlib.collections import LineCollection
-    from matplotlib.ticker import MaxNLocator
-
-    from worminator.plots.trajectories import draw_arena
 
     plt = _pyplot()
-    n = len(panels)
-    ncols = max(1, min(ncols, n))
-    nrows = int(np.ceil(n / ncols))
-    # Every panel shows the same arena: shared axes, tick labels on the outer panels only and
-    # at most 5 ticks per axis (the text layout of tick labels is most of a figure's cost).
-    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols, 4.6 * nrows + (0.4 if title else 0)),
-                             squeeze=False, sharex=True, sharey=True, layout="constrained", dpi=SAVE_DPI)
+    titles = [t for t, _ in panels]
+    frame = _FRAMES.pop(_frame_key(titles, arena, path_stem, title, ncols), None)
+    fig, axes = frame if frame is not None else _panel_frame(titles, arena, title, ncols)
     cmap = plt.get_cmap("tab10")
-    for k, (ax, (panel_title, traj)) in enumerate(zip(axes.flat, panels, strict=False)):
-        draw_arena(ax, arena)
-        ax.xaxis.set_major_locator(MaxNLocator(5))
-        ax.yaxis.set_major_locator(MaxNLocator(5))
-        bottom = k + ncols >= n  # no panel below this one
-        ax.tick_params(labelbottom=bottom, labelleft=k % ncols == 0)
+    for ax, (_, traj) in zip(axes.flat, panels, strict=False):
         traj = PanelPaths.of(traj)
         x0, y0 = traj.start_m
         paths, colours, dots = [], [], []
@@ -176,16 +230,17 @@ def plot_trajectory_panels(panels: Sequence[tuple[str, object]], arena, path_ste
         for x, y, c in dots:
             ax.plot(x, y, "o", ms=2.5, color=c, mec="k", mew=0.3)
         ax.plot([x0], [y0], "k+", ms=10, mew=2)
-        ax.set_title(panel_title, y=TITLE_Y)
-        if bottom:
-            ax.set_xlabel("x (m)")
-        if k % ncols == 0:
-            ax.set_ylabel("y (m)")
-    for ax in list(axes.flat)[n:]:
-        ax.axis("off")
-    if title:
-        fig.suptitle(title)
     return _save(fig, path_stem)
+
+
+def _solve_layout(fig) -> None:
+    """Run the figure's layout engine once and remove it: with an engine attached every
+    savefig draws the whole figure twice (a layout pass, then the real one), and the text
+    layout of the tick labels is most of the cost of a draw."""
+    engine = fig.get_layout_engine()
+    if engine is not None:
+        engine.execute(fig)
+        fig.set_layout_engine(None)
 
 
 def _save(fig, path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
@@ -198,10 +253,7 @@ def _save(fig, path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -
     """
     path_stem = Path(path_stem)
     path_stem.parent.mkdir(parents=True, exist_ok=True)
-    engine = fig.get_layout_engine()
-    if engine is not None:
-        engine.execute(fig)
-        fig.set_layout_engine(None)
+    _solve_layout(fig)
     out = []
     for fmt in formats:
         p = path_stem.with_suffix(f".{fmt}")
@@ -209,7 +261,7 @@ def _save(fig, path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -
         # no glyph outlines to convert; a fixed salt for the SVG's element ids (else a random
         # one per file), so the same figure gives the same file wherever it is drawn
         with _pyplot().rc_context({"svg.fonttype": "none", "svg.hashsalt": "worminator"}):
-            fig.savefig(p)
+            fig.savefig(p, **(PNG_OPTIONS if fmt == "png" else {}))
         out.append(p)
     _pyplot().close(fig)
     return out
