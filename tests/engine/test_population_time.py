@@ -152,3 +152,16 @@ def test_a_bad_population_step_is_told_naming_the_flag(tmp_path, capsys, value, 
                "--out", str(tmp_path / "r"), "--no-progress"])
     err = capsys.readouterr().err
     assert rc == 2 and said in err and "Traceback" not in err, err
+
+
+def test_busbice_keeps_one_tick_per_period_beside_lif_when_given_the_period_as_its_step():
+    from worminator.loop import ClosedLoop, LoopConfig
+
+    config = LoopConfig(n_robots=1, duration_s=0.4, seed=1, model="lif",
+                        populations=(("lif", "AVA*,AVB*"), ("busbice", "*@dt=200ms")))
+    loop = ClosedLoop(config)
+    assert [(p.model.name, p.every) for p in loop.network.populations] == [("lif", 1), ("busbice", 200)]
+    traj = loop.run()
+    assert [(p["model"], p["brain_dt_s"], p["steps_per_period"]) for p in traj.brain["populations"]] == [
+        ("lif", 1e-3, 200), ("busbice", 0.2, 1)]
+    assert loop.sim.tick == 400
