@@ -1,6 +1,7 @@
 """The compiled closed loop before and after the sensor plug-ins (issue 11): old commit vs now.
 
     python benchmarks/sensor_overhead.py [--old b9fd36f] [--robots 1 64 1024] [--duration 120] [--repeats 3]
+                                         [--desync 600]
 
 Checks out ``--old`` (default b9fd36f, the compiled closed loop before sensors, worlds,
 robots and contact models were added) into a git worktree under /tmp (``git worktree add
@@ -18,6 +19,11 @@ its worktree). This tree runs twice:
   their trajectory columns all run while the brains get exactly the paper's electrode
   sets. (The laser's own reading is the paper's laser stage already; a ``laser`` binding
   would draw range noise from the robots' streams and so change the rollout.)
+
+``--desync S`` first runs S simulated seconds untimed and then times runs that each go on
+from where the last ended: robots started together tick in step at first (cheap periods,
+while most brains wait for their motor program) and drift apart later, which is the
+steady state of a long run (issue 11's target is stated desynchronised).
 
 All three must give the same poses (x, y, heading of every robot at every tick, compared
 by digest in this run) before a ratio is printed; robot-ticks/s are medians (min-max) over
@@ -57,11 +63,15 @@ if args["sensors"]:
     kw["sensor_map"] = load_sensor_map("paper").combine(SensorMap((), "food", (), 0.0, "every-sensor", "", binds, opts))
 loop = ClosedLoop(LoopConfig(**kw))
 loop.run()  # untimed: compiles or loads the kernels
+if args["desync"] > 0:
+    loop.reset()
+    loop.run(args["desync"])  # untimed: the robots drift apart from their common start
 samples = []
 for _ in range(args["repeats"]):
-    loop.reset()
+    if args["desync"] <= 0:
+        loop.reset()
     t0 = time.perf_counter()
-    traj = loop.run()
+    traj = loop.run()  # desynchronised: each timed run goes on from where the last ended
     samples.append(time.perf_counter() - t0)
 h = hashlib.sha256()
 for a in (traj.x_m, traj.y_m, traj.heading_rad):
@@ -82,9 +92,11 @@ def worktree(commit: str) -> Path:
     return path
 
 
-def run_child(src: Path, robots: int, duration: float, repeats: int, seed: int, sensors: bool) -> dict:
+def run_child(src: Path, robots: int, duration: float, repeats: int, seed: int, sensors: bool,
+              desync_s: float = 0.0) -> dict:
     env = dict(os.environ, PYTHONPATH=str(src))
-    arg = json.dumps({"robots": robots, "duration": duration, "repeats": repeats, "seed": seed, "sensors": sensors})
+    arg = json.dumps({"robots": robots, "duration": duration, "repeats": repeats, "seed": seed, "sensors": sensors,
+                      "desync": desync_s})
     done = subprocess.run([sys.executable, "-c", CHILD, arg], env=env, capture_output=True, text=True, cwd=src.parent)
     if done.returncode != 0:
         sys.exit(f"run in {src} failed:\n{done.stderr[-4000:]}")
@@ -110,18 +122,23 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=120.0, help="simulated seconds per timed run (default 120)")
     ap.add_argument("--repeats", type=int, default=3, help="timed runs per side (default 3)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--desync", type=float, default=0.0, metavar="SECONDS",
+                    help="run this many simulated seconds untimed first, then time runs that each go on from "
+                         "where the last ended (robots desynchronised; default 0: every run from the start)")
     args = ap.parse_args(argv)
     old = worktree(args.old) / "src"
     new = REPO / "src"
     print(machine_line())
     print(f"# old: {args.old} ({old.parent}); new: this tree; paper's set-up, seed {args.seed}, "
-          f"{args.duration:g} s per run, {args.repeats} timed runs each side; robot-ticks/s, median (min-max)")
+          f"{args.duration:g} s per run, {args.repeats} timed runs each side"
+          + (f", after {args.desync:g} s untimed (desynchronised)" if args.desync > 0 else ", each from the start")
+          + "; robot-ticks/s, median (min-max)")
     print(f"{'robots':>6}  {'old paper':<28} {'new paper':<28} {'new/old':>8}  {'new paper + every sensor':<28} "
           f"{'new/old':>8}")
     for n in args.robots:
-        a = run_child(old, n, args.duration, args.repeats, args.seed, False)
-        b = run_child(new, n, args.duration, args.repeats, args.seed, False)
-        c = run_child(new, n, args.duration, args.repeats, args.seed, True)
+        a = run_child(old, n, args.duration, args.repeats, args.seed, False, args.desync)
+        b = run_child(new, n, args.duration, args.repeats, args.seed, False, args.desync)
+        c = run_child(new, n, args.duration, args.repeats, args.seed, True, args.desync)
         print(f"{n:>6}  {rate(a):<28} {rate(b):<28} {ratio(b, a):>8}  {rate(c):<28} {ratio(c, a):>8}", flush=True)
         if c["observed"] == 0:
             print("# warning: the every-sensor run recorded no observables", flush=True)

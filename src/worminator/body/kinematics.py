@@ -451,7 +451,20 @@ def _toward(v0, target, accel, h):
 @njit(cache=True)
 def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles, segments,
           gap_lb, ramp_tol, slide_mu):
-    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd).
+    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd): see
+    :func:`drive_shadowed`, whose shadow pose it drops. Returns (x, y, th, ch, sh, v, w,
+    contact, gap_lb); th is not wrapped."""
+    x, y, th, ch, sh, v, w, contact, gap_lb, _xs, _ys = drive_shadowed(
+        x, y, 0.0, 0.0, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles, segments,
+        gap_lb, ramp_tol, slide_mu)
+    return x, y, th, ch, sh, v, w, contact, gap_lb
+
+
+@njit(cache=True)
+def drive_shadowed(x, y, xs, ys, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles,
+                   segments, gap_lb, ramp_tol, slide_mu):
+    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd), and move a
+    shadow position (xs, ys) by the same increments while no wall is met.
 
     Scalars in and out: pose (x, y, th) with (ch, sh) = (cos th, sin th), carried by exact
     rotations so no libm call is needed per piece (callers keep the pair with the heading);
@@ -465,7 +478,14 @@ def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, ra
     Under ``stop``, once a wall stops the robot it stays stopped (v = 0) for the rest of
     this call; under ``slide`` the rest of each piece that meets a wall slides along it and
     v keeps following the command (the wheels' speed). The heading keeps following omega
-    in both. Returns (x, y, th, ch, sh, v, w, contact, gap_lb); th is not wrapped.
+    in both. Returns (x, y, th, ch, sh, v, w, contact, gap_lb, xs, ys); th is not wrapped.
+
+    The shadow is the wheel odometry's position when the odometry's heading and velocity
+    equal the body's (as they do until a wall first stops the robot): the wall-free drive
+    from that state adds exactly these increments (dx, dy) in the same order, so while
+    ``contact`` is False (xs, ys) is bit for bit what driving the odometry separately
+    gives, for one addition per sub-step instead of a second drive. Once a wall is met
+    the shadow is not meaningful (callers drive the odometry on its own then).
     """
     vc = min(max(v_cmd, -vmax), vmax)
     wc = min(max(w_cmd, -wmax), wmax)
@@ -524,6 +544,8 @@ def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, ra
             if travel + 2.0 * CONTACT_GAP_M < gap_lb:
                 x += dx
                 y += dy
+                xs += dx
+                ys += dy
                 gap_lb -= travel
             else:
                 t_stop, hit = sweep(x, y, th, vm, wm, h, radius, circles, segments)
@@ -542,6 +564,8 @@ def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, ra
                 else:
                     x += dx
                     y += dy
+                    xs += dx
+                    ys += dy
                 gap_lb = distance_to_walls(x, y, circles, segments) - radius
         th += wm * h
         ch = ch1
@@ -549,7 +573,7 @@ def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, ra
         v = v1
         w = w1
         t_left -= h
-    return x, y, th, ch, sh, v, w, contact, gap_lb
+    return x, y, th, ch, sh, v, w, contact, gap_lb, xs, ys
 
 
 @njit(cache=True, inline="always")
@@ -661,6 +685,7 @@ __all__ = [
     "arc_displacement",
     "arc_step",
     "drive",
+    "drive_shadowed",
     "integrate",
     "limits_array",
     "slide_along",

@@ -36,6 +36,7 @@ from worminator.body.kinematics import (
     WALL_FRICTION,
     check_ramp_tolerance,
     drive,
+    drive_shadowed,
     limits_array,
     slide_friction,
     wrap_angle,
@@ -481,7 +482,10 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
     command component; a food tick is ``pause[i]``, or ``outcome[i] == pause_outcome``),
     then drive every robot through dt of its program; busy[i] = its program still runs.
     slide_mu: the contact model (:func:`~worminator.body.kinematics.drive`). The
-    odometry (x_odom .. w_odom) is driven through the same pieces without walls."""
+    odometry (x_odom .. w_odom) is driven through the same pieces without walls: by the
+    body's own drive while the two share heading and velocity and no wall is met
+    (:func:`~worminator.body.kinematics.drive_shadowed`, the same numbers for one drive
+    instead of two), on its own otherwise."""
     vmax = limits[0]
     wmax = limits[1]
     av = limits[2]
@@ -512,12 +516,19 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
         t_left = dt
         while t_left > 0.0:
             vc, wc, d = next_piece(i, prog, t_left)
-            xi, yi, th, ch, sh, vi, wi, hit, gap = drive(xi, yi, th, ch, sh, vi, wi, vc, wc, d, vmax, wmax, av, aw,
-                                                         radius, circles, segments, gap, ramp_tol, slide_mu)
-            # the wheels' own record of the same command: no walls, so it never stops
-            xo, yo, tho, cho, sho, vo, wo, _hit, _gap = drive(xo, yo, tho, cho, sho, vo, wo, vc, wc, d, vmax, wmax,
-                                                              av, aw, radius, no_circles, no_segments, np.inf,
-                                                              ramp_tol, -1.0)
+            # the odometry's heading and velocity still the body's (until a wall first
+            # stops it): the body's drive moves the odometry's position too (the shadow)
+            shadowed = tho == th and cho == ch and sho == sh and vo == vi and wo == wi
+            xi, yi, th, ch, sh, vi, wi, hit, gap, xs, ys = drive_shadowed(xi, yi, xo, yo, th, ch, sh, vi, wi, vc,
+                                                                          wc, d, vmax, wmax, av, aw, radius, circles,
+                                                                          segments, gap, ramp_tol, slide_mu)
+            if shadowed and not hit:
+                xo, yo, tho, cho, sho, vo, wo = xs, ys, th, ch, sh, vi, wi
+            else:
+                # the wheels' own record of the same command: no walls, so it never stops
+                xo, yo, tho, cho, sho, vo, wo, _hit, _gap = drive(xo, yo, tho, cho, sho, vo, wo, vc, wc, d, vmax,
+                                                                  wmax, av, aw, radius, no_circles, no_segments,
+                                                                  np.inf, ramp_tol, -1.0)
             hit_any = hit_any or hit
             t_left -= d
         # renormalise the carried (cos, sin) pair: rotations keep its norm to ~1 ulp each
