@@ -44,7 +44,6 @@ LIF_LANES = 64
 
 _I32 = ir.IntType(32)
 _I64 = ir.IntType(64)
-_MASK = ir.VectorType(ir.IntType(1), LIF_LANES)
 
 
 @nb.njit(cache=True, inline="always")
@@ -54,13 +53,6 @@ def n_lif_blocks(n_instances):
 
 def _lanes(context, dtype):
     return ir.VectorType(context.get_data_type(dtype), LIF_LANES)
-
-
-def _bits(builder, mask):
-    """int64 lane bits (the low LIF_LANES) -> <LIF_LANES x i1>."""
-    if LIF_LANES < 64:
-        mask = builder.trunc(mask, ir.IntType(LIF_LANES))
-    return builder.bitcast(mask, _MASK)
 
 
 #: lanes per SIMD chunk of the AVX2-friendly intrinsics: one ymm of doubles. Whole 64-lane
@@ -220,26 +212,6 @@ def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
     return sig, codegen
 
 
-@intrinsic
-def _lanes_count(typingctx, fired, rows, out):
-    """out[:] = per lane, how many of the cells ``rows`` (repeats count) fired."""
-    sig = types.void(fired, rows, out)
-
-    def codegen(context, builder, sig, args):
-        f_a = context.make_array(sig.args[0])(context, builder, args[0])
-        r_a = context.make_array(sig.args[1])(context, builder, args[1])
-        o_a = context.make_array(sig.args[2])(context, builder, args[2])
-        ov = _lanes(context, sig.args[2].dtype)
-        slot = cgutils.alloca_once_value(builder, ir.Constant(ov, [0] * LIF_LANES))
-        with cgutils.for_range(builder, cgutils.unpack_tuple(builder, r_a.shape)[0]) as loop:
-            m = _bits(builder, builder.load(builder.gep(f_a.data, [builder.load(builder.gep(r_a.data, [loop.index]))])))
-            builder.store(builder.add(builder.load(slot), builder.zext(m, ov)), slot)
-        _vstore(builder, builder.load(slot), builder.bitcast(o_a.data, ov.as_pointer()))
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
@@ -334,8 +306,19 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
                     if rec_spikes.shape[0] > 0:
                         rec_spikes[t, b0 + l, i] = True
             if motor.shape[0] > 0:
-                _lanes_count(fired, left, total_l)
-                _lanes_count(fired, right, total_r)
+                # per set bit (~11% of the lanes): a 64-lane mask per listed cell costs more
+                total_l[:] = 0
+                total_r[:] = 0
+                for k in range(left.shape[0]):
+                    rest = fired[left[k]]
+                    while rest != 0:
+                        total_l[trailing_zeros(rest)] += 1
+                        rest &= rest - 1
+                for k in range(right.shape[0]):
+                    rest = fired[right[k]]
+                    while rest != 0:
+                        total_r[trailing_zeros(rest)] += 1
+                        rest &= rest - 1
                 for l in range(n_lanes):
                     motor[t, b0 + l, 0] = total_l[l]
                     motor[t, b0 + l, 1] = total_r[l]
