@@ -15,7 +15,11 @@ compilation ("build") is timed apart from the simulation ("run", Brian2's own me
 of the C++ main loop). Our figure is the whole ``Simulation.run`` call (schedule packing
 included) after a warm-up call. Both sides run ``--repeats`` times (Brian2's runtime modes
 from a stored initial state, standalone by re-running the built program); medians and
-min-max are printed, and a ratio only where every run's spike counts are identical. All in one process; needs ``.venv-bench``
+min-max are printed, and a ratio only where every run's spike counts are identical. Beside
+each wall time the CPU seconds are printed (ours and Brian2's runtime modes: this process's
+CPU time, all threads; standalone: the built program's, start-up included): on a shared,
+loaded host they say what the work cost where wall time mostly says how long it waited. The
+ratio stays the wall-time one. All in one process; needs ``.venv-bench``
 (``bash benchmarks/setup_env.sh``):
 
     .venv-bench/bin/python benchmarks/lif_vs_brian2.py                 # B = 1, 64, 1024
@@ -27,6 +31,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -69,18 +74,19 @@ def run_worminator(network, n_instances, n_ticks, events, repeats):
     from worminator.engine import Schedule, Simulation
 
     tick, cell, inst = events
-    timer = Timer()
+    timer, cpu = Timer(), Timer()
     counts = None
     for r in range(repeats + 1):  # the first call warms up (loads or compiles the kernel)
         sim = Simulation(network, n_instances)
         schedule = Schedule(tick, cell, inst)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         sim.run(n_ticks, schedule, record=False)
-        elapsed = time.perf_counter() - t0
+        elapsed, used = time.perf_counter() - t0, time.process_time() - c0
         if r:
             timer.samples.append(elapsed)
+            cpu.samples.append(used)
         counts = sim.spike_count.copy()
-    return counts, timer
+    return counts, timer, cpu
 
 
 # -- Brian2 ---------------------------------------------------------------------------------
@@ -163,13 +169,15 @@ def run_brian2_runtime(target, network, n_instances, n_ticks, events, dt_s, repe
     net.run(0 * b2.second, namespace={})
     build = time.perf_counter() - t0
     net.store("start")
-    timer, counts = Timer(), []
+    timer, cpu, counts = Timer(), Timer(), []
     for _ in range(repeats):
         net.restore("start")
+        c0 = time.process_time()
         with timer:
             net.run(n_ticks * dt_s * b2.second, namespace={})
+        cpu.samples.append(time.process_time() - c0)
         counts.append(np.asarray(monitor.count[:], np.int64).reshape(n_instances, network.n_cells))
-    return counts, {"setup_s": setup, "build_s": build, "timer": timer}
+    return counts, {"setup_s": setup, "build_s": build, "timer": timer, "cpu": cpu}
 
 
 def run_brian2_standalone(network, n_instances, n_ticks, events, dt_s, threads, workdir, repeats,
@@ -189,10 +197,14 @@ def run_brian2_standalone(network, n_instances, n_ticks, events, dt_s, threads, 
         t0 = time.perf_counter()
         b2.device.build(directory=workdir, compile=True, run=False, clean=True)
         build = time.perf_counter() - t0
-        timer, counts = Timer(), []
+        timer, cpu, counts = Timer(), Timer(), []
         for _ in range(repeats):
+            c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             b2.device.run(directory=workdir, with_output=False, run_args=[])
+            c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             timer.samples.append(float(b2.device._last_run_time))
+            # the whole program's CPU time (start-up and array I/O included, so an upper bound)
+            cpu.samples.append(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
             counts.append(np.asarray(monitor.count[:], np.int64).reshape(n_instances, network.n_cells))
     finally:
         b2.device.reinit()
@@ -247,12 +259,13 @@ def main(argv=None) -> int:
     try:
         for B in args.batches:
             events = electrode_events(network, B, args.ticks, args.p_stim, args.p_touch, args.seed)
-            ours, timer = run_worminator(network, B, args.ticks, events, args.repeats)
+            ours, timer, our_cpu = run_worminator(network, B, args.ticks, events, args.repeats)
             row = {"batch": B, "ticks": args.ticks, "events": int(events[0].size), "ours_median_s": timer.median,
-                   "ours_min_s": timer.best, "ours_max_s": timer.worst, "brian2": {}}
+                   "ours_min_s": timer.best, "ours_max_s": timer.worst, "ours_cpu_median_s": our_cpu.median,
+                   "brian2": {}}
             brian_timers = {}
             print(f"B={B:5d}  worminator: {timer.seconds()} ({B * args.ticks / timer.median / 1e6:.2f} M "
-                  f"instance-ticks/s median; {int(ours.sum())} spikes)")
+                  f"instance-ticks/s median; {int(ours.sum())} spikes); CPU {our_cpu.median:.4g} s median")
             for mode in args.modes:
                 if mode == "numpy" and B > args.numpy_max_batch:
                     print(f"B={B:5d}  brian2 numpy: skipped (--numpy-max-batch {args.numpy_max_batch})")
@@ -274,13 +287,15 @@ def main(argv=None) -> int:
                     agree = checks[-1]
                     same = all(a["instances_identical"] == a["instances"] for a in checks)
                     theirs = t.pop("timer")
-                    t.update(agreement=agree, identical=same, run_median_s=theirs.median, run_min_s=theirs.best,
+                    their_cpu = t.pop("cpu")
+                    t.update(cpu_median_s=their_cpu.median, agreement=agree, identical=same, run_median_s=theirs.median, run_min_s=theirs.best,
                              run_max_s=theirs.worst, runs=len(theirs.samples),
                              ratio=theirs.median / timer.median if same else None)
                     row["brian2"][label] = t
                     brian_timers[label] = theirs
                     extra = f"; build {t['build_s']:.1f} s" if t["build_s"] > 0.05 else ""
-                    print(f"B={B:5d}  brian2 {label:18s} {theirs.seconds()} run{extra}; spike counts identical in "
+                    print(f"B={B:5d}  brian2 {label:18s} {theirs.seconds()} run (CPU {their_cpu.median:.4g} s)"
+                          f"{extra}; spike counts identical in "
                           f"{agree['instances_identical']}/{agree['instances']} instances "
                           f"({agree['spikes_ours']} vs {agree['spikes_brian2']} spikes; every run: "
                           f"{'yes' if same else 'NO'}); ours is {ratio(theirs, timer, same)} faster")
