@@ -335,17 +335,22 @@ def welch_ci(control: np.ndarray, treated: np.ndarray, confidence: float = 0.95)
     """Welch's CI of mean(treated) - mean(control) and its Welch-Satterthwaite df
     (``scipy.stats.ttest_ind(..., equal_var=False).confidence_interval``). NaN when a group
     has fewer than 2 values; the point interval (df NaN) when both groups are constant."""
+    return _welch(np.asarray(control, np.float64), np.asarray(treated, np.float64), confidence)[1:]
+
+
+def _welch(a: np.ndarray, b: np.ndarray, confidence: float):
+    """(the ttest_ind result or None, CI low, CI high, df) of :func:`welch_ci`: one t-test
+    gives both the CI and :func:`compare`'s t and p."""
     from scipy import stats
 
-    a, b = np.asarray(control, np.float64), np.asarray(treated, np.float64)
     if a.size < 2 or b.size < 2:
-        return float("nan"), float("nan"), float("nan")
+        return None, float("nan"), float("nan"), float("nan")
     if a.var() == 0 and b.var() == 0:  # no spread: the difference is known exactly
         diff = float(b.mean() - a.mean())
-        return diff, diff, float("nan")
+        return None, diff, diff, float("nan")
     res = stats.ttest_ind(b, a, equal_var=False)
     ci = res.confidence_interval(confidence_level=confidence)
-    return float(ci.low), float(ci.high), float(res.df)
+    return res, float(ci.low), float(ci.high), float(res.df)
 
 
 def compare(control: np.ndarray, treated: np.ndarray, *, seed: int = 0, n_boot: int = 10000,
@@ -370,10 +375,9 @@ def compare(control: np.ndarray, treated: np.ndarray, *, seed: int = 0, n_boot: 
     with warnings.catch_warnings():  # near-constant groups: scipy warns, the numbers stand
         warnings.simplefilter("ignore", RuntimeWarning)
         if a.size >= 2 and b.size >= 2:
-            lo, hi, df = welch_ci(a, b, confidence)
+            res, lo, hi, df = _welch(a, b, confidence)
             out["welch_df"] = df
-            if a.var() > 0 or b.var() > 0:
-                res = stats.ttest_ind(b, a, equal_var=False)
+            if res is not None:  # a spread to test
                 out["welch_t"], out["welch_p"] = float(res.statistic), float(res.pvalue)
             out["welch_ci_low"], out["welch_ci_high"] = lo, hi
         else:
