@@ -11,9 +11,19 @@ less with the load than the wall time does.
     python benchmarks/first_run.py              # one cold + one warm sample
     python benchmarks/first_run.py --repeat 3   # three of each, medians compared
     python benchmarks/first_run.py --kernels    # also: each kernel's compile seconds
+    python benchmarks/first_run.py --repeat 3 --baseline /tmp/old/src   # A/B against another checkout
 
-``--kernels`` runs the default closed loop once more in a fresh process over an empty cache
-and lists numba's compile events (``numba.core.event``) per worminator kernel: CPU seconds
+``--baseline SRC`` runs the same cold/warm pairs of another checkout's ``src`` folder (put
+first on PYTHONPATH, e.g. a ``git worktree`` of an older commit), alternating with this one
+in the same run, and prints the ratio of the medians.
+
+The first run compiles on both cores (a child process compiles the period loop and the
+brain kernels while the run compiles the body's; ``WORMINATOR_COMPILE_CHILD=0`` compiles
+all in the run's own process), so its CPU seconds are the run's and the child's together.
+
+``--kernels`` runs the default closed loop once more in a fresh process over an empty cache,
+every kernel compiled in that process (``WORMINATOR_COMPILE_CHILD=0``), and lists numba's
+compile events (``numba.core.event``) per worminator kernel: CPU seconds
 of the whole compile (nested compiles of the kernels it calls included) and of its own part
 (those excluded).
 
@@ -47,9 +57,12 @@ def worminator_command() -> list[str]:
     return [exe] if exe else [sys.executable, "-m", "worminator.cli"]
 
 
-def run_once(cache_dir: Path, out_dir: Path, extra: list[str]) -> tuple[float, float, bool]:
-    """(wall s, child CPU s, whether it said it compiles) of one `worminator run`."""
+def run_once(cache_dir: Path, out_dir: Path, extra: list[str], src: str | None = None) -> tuple[float, float, bool]:
+    """(wall s, child CPU s, whether it said it compiles) of one `worminator run` (of the
+    checkout whose package folder is ``src``, if given)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir))
+    if src:
+        env["PYTHONPATH"] = os.pathsep.join([src, *filter(None, [os.environ.get("PYTHONPATH")])])
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run([*worminator_command(), "run", "--out", str(out_dir), *extra], env=env,
@@ -97,41 +110,55 @@ def kernel_compiles() -> list[tuple[str, float, float]]:
     import json
 
     with tempfile.TemporaryDirectory(prefix="worminator-first-run-") as tmp:
-        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp, WORMINATOR_COMPILE_CHILD="0")
         proc = subprocess.run([sys.executable, "-c", KERNELS_CHILD], env=env, capture_output=True, text=True)
     if proc.returncode != 0:
         sys.exit(f"the compile-event run failed (exit {proc.returncode}):\n{proc.stderr}")
     return [tuple(r) for r in json.loads(proc.stdout.strip().splitlines()[-1])]
 
 
+def pairs(label: str, extra: list[str], src: str | None, into: dict, i: int) -> None:
+    """One cold + one warm sample of ``label``'s checkout, appended to ``into``."""
+    with tempfile.TemporaryDirectory(prefix="worminator-first-run-") as tmp:
+        cache, out = Path(tmp) / "numba-cache", Path(tmp) / "out"
+        for phase in ("cold", "warm"):
+            wall, cpu, said = run_once(cache, out, extra, src)
+            into.setdefault((label, phase), []).append((wall, cpu))
+            shown = {"cold": ("shown", "MISSING"), "warm": ("SHOWN (cache not used?)", "not shown")}[phase]
+            print(f"{label} {phase} {i + 1}: {wall:6.2f} s wall, {cpu:6.2f} s CPU; compile notice "
+                  f"{shown[0] if said else shown[1]}", flush=True)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=1, help="cold/warm pairs to run (default 1)")
     ap.add_argument("--kernels", action="store_true", help="also list each kernel's compile seconds")
+    ap.add_argument("--baseline", metavar="SRC", default=None,
+                    help="also time another checkout's src folder (first on PYTHONPATH), alternating")
     ap.add_argument("extra", nargs="*", help="more `worminator run` arguments (after --)")
     args = ap.parse_args()
     print(machine_line())
     print(f"# command: NUMBA_CACHE_DIR=<empty dir> {' '.join(worminator_command())} run --out <tmp> "
           + " ".join(args.extra))
-    cold_wall, cold_cpu, warm_wall, warm_cpu = [], [], [], []
+    sides = [("this", None)] + ([("baseline", args.baseline)] if args.baseline else [])
+    samples: dict = {}
     for i in range(args.repeat):
-        with tempfile.TemporaryDirectory(prefix="worminator-first-run-") as tmp:
-            cache, out = Path(tmp) / "numba-cache", Path(tmp) / "out"
-            wall, cpu, said = run_once(cache, out, args.extra)
-            cold_wall.append(wall)
-            cold_cpu.append(cpu)
-            print(f"cold {i + 1}: {wall:6.2f} s wall, {cpu:6.2f} s CPU; compile notice "
-                  f"{'shown' if said else 'MISSING'}", flush=True)
-            wall, cpu, said = run_once(cache, out, args.extra)
-            warm_wall.append(wall)
-            warm_cpu.append(cpu)
-            print(f"warm {i + 1}: {wall:6.2f} s wall, {cpu:6.2f} s CPU; compile notice "
-                  f"{'SHOWN (cache not used?)' if said else 'not shown'}", flush=True)
-    cold = statistics.median(cold_wall)
-    print(f"cold (empty cache): median {cold:.2f} s wall ({min(cold_wall):.2f}-{max(cold_wall):.2f}), "
-          f"{statistics.median(cold_cpu):.2f} s CPU, n={len(cold_wall)}")
-    print(f"warm (cached):      median {statistics.median(warm_wall):.2f} s wall "
-          f"({min(warm_wall):.2f}-{max(warm_wall):.2f}), {statistics.median(warm_cpu):.2f} s CPU, n={len(warm_wall)}")
+        for label, src in sides:
+            pairs(label, args.extra, src, samples, i)
+    medians = {}
+    for label, _ in sides:
+        for phase, what in (("cold", "empty cache"), ("warm", "cached")):
+            rows = samples[(label, phase)]
+            walls = [w for w, _ in rows]
+            medians[(label, phase)] = statistics.median(walls)
+            print(f"{label} {phase} ({what}): median {statistics.median(walls):.2f} s wall "
+                  f"({min(walls):.2f}-{max(walls):.2f}), {statistics.median(c for _, c in rows):.2f} s CPU, "
+                  f"n={len(walls)}")
+    if args.baseline:
+        for phase in ("cold", "warm"):
+            print(f"{phase}: this / baseline = {medians[('this', phase)] / medians[('baseline', phase)]:.2f} "
+                  f"(median wall)")
+    cold = medians[("this", "cold")]
     verdict = "met" if cold < TARGET_COLD_S else "NOT met"
     print(f"target: first run (cold) < {TARGET_COLD_S:.0f} s wall: {verdict} ({cold:.2f} s)")
     if args.kernels:

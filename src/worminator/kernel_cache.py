@@ -152,6 +152,17 @@ class ChildCompile:
             return False
 
 
+def child_can_compile(dispatcher) -> bool:
+    """Whether a child process can compile ``dispatcher`` into the cache this one reads: a
+    cached kernel of an importable worminator module (not a generated one's)."""
+    import sys
+
+    fn = getattr(dispatcher, "py_func", None)
+    module = sys.modules.get(getattr(fn, "__module__", ""), None)
+    return (fn is not None and fn.__module__.startswith("worminator.") and getattr(module, fn.__name__, None) is dispatcher
+            and getattr(getattr(dispatcher, "_cache", None), "_cache_path", None) is not None)
+
+
 def compile_in_child(jobs) -> ChildCompile | None:
     """Start compiling ``jobs`` ([(dispatcher, args)], args as for :func:`argtypes_of`) in a
     child process; None where nothing can be sent there: caching off, a kernel not importable
@@ -170,11 +181,9 @@ def compile_in_child(jobs) -> ChildCompile | None:
         return None
     payload = []
     for d, args in jobs:
-        fn = getattr(d, "py_func", None)
-        mod = sys.modules.get(getattr(fn, "__module__", ""), None)
-        if (fn is None or getattr(mod, fn.__name__, None) is not d or not fn.__module__.startswith("worminator.")
-                or getattr(getattr(d, "_cache", None), "_cache_path", None) is None or not is_cold([d])):
+        if not child_can_compile(d) or not is_cold([d]):
             continue
+        fn = d.py_func
         try:
             payload.append((fn.__module__, fn.__name__, argtypes_of(args)))
         except Exception:  # noqa: BLE001 -- an untypable value: leave that kernel to this process

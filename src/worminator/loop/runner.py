@@ -430,8 +430,11 @@ class ClosedLoop:
         kernels = [k for k, _ in (sense, act, one, lane, loop) if k is not None]
         if not kernel_cache.is_cold(kernels):
             return
-        # a split of about equal compile seconds: the acting kernel (motor programs,
-        # kinematics, contact) is the largest; the lane kernel, when called, the next
+        # a split of about equal compile seconds (CPU s on the slow 2-core host, issue 10):
+        # the acting kernel (motor programs, kinematics, contact; ~18) and the laser (~3)
+        # here; the loop (~13), the per-instance brain (~5) and the child's own start (~1.5)
+        # there; the lane kernel (~16), when called (slices of LANES_MIN_SLICE robots or
+        # more), goes there and the per-instance brain comes here
         if lane[0] is not None:
             here, there = [act, sense, one], [loop, lane]
         else:
@@ -439,8 +442,10 @@ class ClosedLoop:
         child = kernel_cache.compile_in_child(there)
         if child is None:
             return
-        for kernel, kernel_args in here:
-            address_of(kernel, kernel_args)
+        # and here, what a child cannot compile (a generated sensing kernel)
+        for kernel, kernel_args in here + [c for c in there if not kernel_cache.child_can_compile(c[0])]:
+            if kernel is not periods.kernel:
+                address_of(kernel, kernel_args)
         child.wait()
 
     def describe(self) -> dict:
