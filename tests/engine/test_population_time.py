@@ -165,3 +165,19 @@ def test_busbice_keeps_one_tick_per_period_beside_lif_when_given_the_period_as_i
     assert [(p["model"], p["brain_dt_s"], p["steps_per_period"]) for p in traj.brain["populations"]] == [
         ("lif", 1e-3, 200), ("busbice", 0.2, 1)]
     assert loop.sim.tick == 400
+
+
+def test_an_idle_instance_keeps_nothing_of_what_arrived_for_a_coarse_population():
+    worm = Connectome.from_edges([("A", "B", 2.0)], cells=["A", "B"], name="ab")
+    net = compile_network(worm, "izhikevich", populations=[("izhikevich", "A@dt=0.5ms")], readout=None)
+    sim = Simulation(net, 2)
+    # tick 0: A fires by electrode in both instances, but instance 1 is idle
+    sim.step(fire=np.array([[True, False], [True, False]]), active=np.array([True, False]))
+    sim.step()  # tick 1: B's step in both
+    quiet = Simulation(net, 1)
+    quiet.step()
+    quiet.step()
+    k, b_v = local_state(sim, ["B"])
+    _, b_quiet = local_state(quiet, ["B"])
+    assert b_v["v_mv"][1, 0] == b_quiet["v_mv"][0, 0]  # the idle instance received nothing
+    assert b_v["v_mv"][0, 0] > b_quiet["v_mv"][0, 0] + 3.0  # the active one took A's weight
