@@ -546,12 +546,13 @@ class Simulation:
 
     def _held_inputs(self) -> dict[int, dict[str, np.ndarray]]:
         """Per population stepping every k > 1 ticks: what has been delivered to it since its
-        last step ((B, n_pop) sums), kept across calls (a closed-loop period may end
-        between its steps only when the period is not a whole number of them, an error)."""
+        last step ((B, n_pop) sums), kept across calls and across a perturbed network over
+        the same populations (set_network keeps the state too)."""
+        key = tuple((p.model.name, p.cells.tobytes(), p.every) for p in self.network.populations)
         held = getattr(self, "_held", None)
-        if held is None or held[0] is not self.network:
-            held = (self.network, {k: _held_arrays(self.n_instances, p.cells.size)
-                                   for k, p in enumerate(self.network.populations) if p.every > 1})
+        if held is None or held[0] != key:
+            held = (key, {k: _held_arrays(self.n_instances, p.cells.size)
+                          for k, p in enumerate(self.network.populations) if p.every > 1})
             self._held = held
         return held[1]
 
