@@ -210,7 +210,7 @@ def run_brian2_standalone(network, n_instances, n_ticks, events, dt_s, threads, 
         b2.device.reinit()
         b2.device.activate()
         b2.set_device("runtime")
-    return counts, {"setup_s": setup, "build_s": build, "timer": timer}
+    return counts, {"setup_s": setup, "build_s": build, "timer": timer, "cpu": cpu}
 
 
 def agreement(ours, theirs):
