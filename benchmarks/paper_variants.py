@@ -1,10 +1,11 @@
 """``worminator experiment paper-variants`` end to end, beside the same work one simulation at a time.
 
-    python benchmarks/paper_variants.py [--workers 2] [--sample 2] [--json out.json]
+    python benchmarks/paper_variants.py [--workers 2] [--sample 2] [--figure3-all] [--json out.json]
 
 Batched: the whole preset (every variant x condition, the population candidates, Figure 3's
 independent draws, the report) in a fresh process, ``--workers`` worker processes; wall and
-CPU time. The target is under 5 minutes on a 2-core machine.
+CPU time. The target is under 5 minutes on a 2-core machine. ``--figure3-all``: Figure 3's
+draws on every variant (``paper-variants --figure3-all``), on both sides.
 
 One simulation at a time: the same robot runs, each its own closed loop of one robot, one
 after the other in one process. Not all are run (that would take much longer): per run
@@ -44,9 +45,9 @@ def _children_cpu_s() -> float:
     return r.ru_utime + r.ru_stime
 
 
-def batched(out: Path, workers: int) -> tuple[float, float, str]:
+def batched(out: Path, workers: int, figure3_all: bool = False) -> tuple[float, float, str]:
     cmd = [sys.executable, "-m", "worminator.cli", "experiment", "paper-variants", "--out", str(out),
-           "--no-progress", "--workers", str(workers)]
+           "--no-progress", "--workers", str(workers)] + (["--figure3-all"] if figure3_all else [])
     cpu0 = _children_cpu_s()
     t0 = time.perf_counter()
     done = subprocess.run(cmd, capture_output=True, text=True)
@@ -61,8 +62,10 @@ def _setup(job) -> tuple:
     return (c["motor_map"], c["brain_dt_s"], Path(str(c["source"])).name, c["contact"])
 
 
-def one_at_a_time(sample: int) -> tuple[float, dict, bool, list[str]]:
+def one_at_a_time(sample: int, figure3_all: bool = False) -> tuple[float, dict, bool, list[str]]:
     """(extrapolated s, per set-up figures, agreement, disagreements)."""
+    import dataclasses
+
     import numpy as np
 
     from worminator.experiments import populations as P
@@ -73,6 +76,8 @@ def one_at_a_time(sample: int) -> tuple[float, dict, bool, list[str]]:
     analysis = spec.analysis.to_dict()
     with tempfile.TemporaryDirectory() as tmp:
         _, variants, pops = plan(spec)
+        if figure3_all:  # as paper-variants --figure3-all: the draws on every variant
+            pops = dataclasses.replace(pops, figure3=dataclasses.replace(pops.figure3, only={}))
         jobs = variant_jobs(spec, variants, Path(tmp)) + P.population_jobs(spec, pops, variants, Path(tmp))
         groups: dict[tuple, list] = defaultdict(list)
         for j in jobs:
@@ -109,19 +114,20 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2, help="worker processes of the batched run (default 2)")
     ap.add_argument("--sample", type=int, default=2, help="timed single-robot runs per set-up (default 2)")
+    ap.add_argument("--figure3-all", action="store_true", help="Figure 3's draws on every variant, both sides")
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args()
 
     print(machine_line(), flush=True)
     with tempfile.TemporaryDirectory() as tmp:
-        wall, cpu, stdout = batched(Path(tmp) / "out", args.workers)
+        wall, cpu, stdout = batched(Path(tmp) / "out", args.workers, args.figure3_all)
     print(f"batched ({args.workers} worker processes, fresh process, end to end with the report): "
           f"{wall:.1f} s wall, {cpu:.1f} s CPU; load average now {load_average()}", flush=True)
     line = next((x for x in stdout.splitlines() if " runs (" in x), "")
     print(f"  {line}")
     os.environ.setdefault("NUMBA_NUM_THREADS", "1")
     t0 = time.perf_counter()
-    extrapolated, rows, agree, bad = one_at_a_time(args.sample)
+    extrapolated, rows, agree, bad = one_at_a_time(args.sample, args.figure3_all)
     spent = time.perf_counter() - t0
     print(f"one simulation at a time, EXTRAPOLATED from {sum(r['timed'] for r in rows.values())} timed single-robot "
           f"runs ({args.sample} per set-up, {len(rows)} set-ups; {spent:.0f} s spent here):")

@@ -43,6 +43,9 @@ def add_options(q: argparse.ArgumentParser) -> None:
                    help="simulated seconds per run (default: the spec's)")
     q.add_argument("--draws", type=int, default=None, metavar="N",
                    help="Figure 3's independent networks per SD (default: the spec's [populations.figure3] draws)")
+    q.add_argument("--figure3-all", action="store_true",
+                   help="Figure 3's draws on every variant run, not only those its [populations.figure3] only "
+                        "names (the 50 Hz loop's draws cost about 2x the rest of the preset)")
     q.add_argument("--spec", default="paper-variants", metavar="SPEC",
                    help="another spec with [variants] (file or preset name; default: paper-variants)")
     q.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -71,7 +74,8 @@ def run_from_experiment(args) -> int:
                               f"pick variants with: worminator experiment paper-variants --spec {args.spec} "
                               f"--only AXIS=OPTION --out DIR")
     ns = argparse.Namespace(out=args.out, only=None, workers=args.workers, robots=args.robots,
-                            duration=args.duration, draws=None, spec=args.spec, no_progress=args.no_progress)
+                            duration=args.duration, draws=None, figure3_all=False, spec=args.spec,
+                            no_progress=args.no_progress)
     return main(ns)
 
 
@@ -99,6 +103,12 @@ def main(args) -> int:
         if fig is None:
             raise ConfigError(f"--draws: {spec.path or spec.name} has no [populations.figure3]")
         changes["populations"] = {**changes.get("populations", spec.populations), "figure3": {**fig, "draws": args.draws}}
+    if getattr(args, "figure3_all", False):
+        pops = changes.get("populations", spec.populations)
+        fig = pops.get("figure3")
+        if fig is None:
+            raise ConfigError(f"--figure3-all: {spec.path or spec.name} has no [populations.figure3]")
+        changes["populations"] = {**pops, "figure3": {**fig, "only": {}}}
     spec = spec.replace(**changes) if changes else spec
     workers = args.workers if args.workers is not None else min(2, os.cpu_count() or 1)
     if workers < 1:
