@@ -36,10 +36,11 @@ environment (``bash benchmarks/setup_env.sh``):
         [--candidates 64] [--episode-s 150] [--quick]
 
 Worminator's rollout runs its robots in ``NUMBA_NUM_THREADS`` slices (one per 256 robots at
-most), each slice on its own thread for the whole episode with no per-tick barrier;
-``NUMBA_NUM_THREADS=1`` runs one slice. On a machine loaded past its cores (other jobs
-running) a second thread finds no free core and gains nothing, so quote the load average
-with every figure (docs/learning-generation.md has the measured figures).
+most), each slice's whole episode one compiled call (``learning.episode_kernel``) on its
+own thread, without the GIL; ``NUMBA_NUM_THREADS=1`` runs one slice. This host schedules by
+session: while other sessions load it past its cores a second thread adds no CPU share, so
+quote the load average with every figure (docs/learning-generation.md has the measured
+figures).
 """
 
 from __future__ import annotations

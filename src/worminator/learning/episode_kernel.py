@@ -14,52 +14,23 @@ world's robots with no Python at all and without the GIL, doing per period exact
 3. the motor map starts their programs and physics moves every robot (``act_entry``);
 4. the records the measures are computed from: pose, contact, touch, backward programs.
 
-The three kernels are called through their addresses (:func:`call_none_at`): the world's
-sensing and acting kernels depend on its sensor and motor maps (composed kernels in
-generated modules), and a dispatcher passed as an argument would make numba miss its
-cache on every process. Their code is compiled (or loaded) once, on its own.
+The three kernels are called through their addresses
+(:func:`worminator.kernel_calls.call_none_at`, as :mod:`worminator.loop.fused` calls
+them): the world's sensing and acting kernels depend on its sensor and motor maps
+(composed kernels in generated modules), and a dispatcher passed as an argument would make
+numba miss its cache in every process. Their code is compiled (or loaded) once, on its own.
 """
 
 from __future__ import annotations
 
 from numba import njit
-from numba.core import cgutils, types
-from numba.extending import intrinsic
 
 from worminator.body.records import as_args
-from worminator.kernel_calls import _Callee, canonical, signature_tag
+from worminator.kernel_calls import call_none_at
 from worminator.loop.fused import program_action
 from worminator.loop.trajectory import ACTION_CODE
 
 _BACKWARD = ACTION_CODE["backward"]
-
-
-@intrinsic
-def call_none_at(typingctx, address, args):
-    """``kernel(*args)`` for a kernel that returns None, through ``address = (pointer, tag)``
-    from :func:`worminator.kernel_calls.address_of` (whose tag names the argument types):
-    :func:`~worminator.kernel_calls.call_at` without the dispatcher, so the caller's
-    signature holds no function object."""
-    if not isinstance(args, types.BaseTuple):
-        return None
-    want = tuple(canonical(t) for t in args.types)
-    tag = signature_tag(want)
-
-    def codegen(context, builder, sig, llargs):
-        addr, tup = llargs
-        ptr, got = builder.extract_value(addr, 0), builder.extract_value(addr, 1)
-        bad = builder.icmp_signed("!=", got, got.type(tag))
-        with cgutils.if_unlikely(builder, bad):
-            context.call_conv.return_user_exc(builder, RuntimeError, ("call_none_at: address for another signature",))
-        vals = [context.cast(builder, builder.extract_value(tup, i), args.types[i], want[i]) for i in range(len(want))]
-        fnty = context.call_conv.get_function_type(types.none, want)
-        callee = _Callee(builder.inttoptr(ptr, fnty.as_pointer()), fnty)
-        status, _ = context.call_conv.call_function(builder, callee, types.none, want, vals)
-        with cgutils.if_unlikely(builder, status.is_error):
-            context.call_conv.return_status_propagate(builder, status)
-        return context.get_dummy_value()
-
-    return types.none(address, args), codegen
 
 
 @njit(cache=True, nogil=True, boundscheck=False)
@@ -121,4 +92,4 @@ def _refresh_kernel_cache() -> None:
 
 _refresh_kernel_cache()
 
-__all__ = ["call_none_at", "run_episode"]
+__all__ = ["run_episode"]

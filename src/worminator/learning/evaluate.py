@@ -277,7 +277,13 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
     b = world.n_robots
     smap = world.sensor_map
     fire_sets = brain.fire_sets(smap)
-    xs[0], ys[0] = world.x_m, world.y_m
+    # the world's own contiguous records, copied out at the end: the kernel's argument
+    # types are then the same for every slice (a column slice of the shared arrays would be
+    # contiguous for one slice, strided for two: a second compile), and each thread writes
+    # its own memory
+    own = (np.empty(xs.shape), np.empty(ys.shape), np.zeros(contact.shape, np.bool_),
+           np.zeros(touch.shape, np.bool_), np.zeros(backward.shape, np.bool_))
+    own[0][0], own[1][0] = world.x_m, world.y_m
     sense_state, act_state = world.sense_state(), world.act_state()
     ticked, no_pause = np.zeros(b, np.bool_), np.zeros(b, np.bool_)
     left, right = np.zeros(b), np.zeros(b)
@@ -293,8 +299,10 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
         args = brain.lane_args(fire_sets)  # (the state may have widened: its dtype picks the brain's code)
         lanes = address_of(tick_lanes, (*args[:12], ticked, *args[12:14], choice, *args[14:]))
         run_episode(t, t + n, float(dt_s), busbice_motor, touch_outcome, args, choice, sense_state, act_state,
-                    scratch, (xs, ys, contact, touch, backward), (sense, lanes, act))
+                    scratch, own, (sense, lanes, act))
         t += n
+    for out, rec in zip((xs, ys, contact, touch, backward), own, strict=True):
+        out[...] = rec
     for _ in range(n_ticks):  # as World.act keeps it, one period at a time
         world.time_s += dt_s
 
