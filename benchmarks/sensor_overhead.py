@@ -27,7 +27,8 @@ steady state of a long run (issue 11's target is stated desynchronised).
 
 All three must give the same poses (x, y, heading of every robot at every tick, compared
 by digest in this run) before a ratio is printed; robot-ticks/s are medians (min-max) over
-the timed runs.
+the timed runs, and under each row the same work per CPU-second of the process (its threads
+together; steadier than wall time when other jobs share the machine).
 """
 
 from __future__ import annotations
@@ -66,17 +67,18 @@ loop.run()  # untimed: compiles or loads the kernels
 if args["desync"] > 0:
     loop.reset()
     loop.run(args["desync"])  # untimed: the robots drift apart from their common start
-samples = []
+samples, cpu = [], []
 for _ in range(args["repeats"]):
     if args["desync"] <= 0:
         loop.reset()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     traj = loop.run()  # desynchronised: each timed run goes on from where the last ended
     samples.append(time.perf_counter() - t0)
+    cpu.append(time.process_time() - c0)
 h = hashlib.sha256()
 for a in (traj.x_m, traj.y_m, traj.heading_rad):
     h.update(np.ascontiguousarray(a).tobytes())
-print(json.dumps({"samples": samples, "work": int(traj.n_ticks * traj.n_robots), "digest": h.hexdigest()[:16],
+print(json.dumps({"samples": samples, "cpu": cpu, "work": int(traj.n_ticks * traj.n_robots), "digest": h.hexdigest()[:16],
                   "observed": int(getattr(traj, "observed", np.zeros((0, 0, 0))).shape[2])}))
 '''
 
@@ -106,6 +108,12 @@ def run_child(src: Path, robots: int, duration: float, repeats: int, seed: int, 
 def rate(res: dict) -> str:
     r = sorted(res["work"] / s for s in res["samples"])
     return f"{statistics.median(r):,.0f} ({r[0]:,.0f}-{r[-1]:,.0f})"
+
+
+def cpu_rate(res: dict) -> str:
+    """robot-ticks per CPU-second of the process (all its threads), median: less swayed by
+    other jobs on a shared machine than the wall-clock rate."""
+    return f"{statistics.median(res['work'] / c for c in res['cpu']):,.0f}"
 
 
 def ratio(new: dict, old: dict) -> str:
@@ -140,6 +148,8 @@ def main(argv=None) -> int:
         b = run_child(new, n, args.duration, args.repeats, args.seed, False, args.desync)
         c = run_child(new, n, args.duration, args.repeats, args.seed, True, args.desync)
         print(f"{n:>6}  {rate(a):<28} {rate(b):<28} {ratio(b, a):>8}  {rate(c):<28} {ratio(c, a):>8}", flush=True)
+        print(f"{'':>6}  per CPU-second: old {cpu_rate(a)}, new {cpu_rate(b)}, new + every sensor {cpu_rate(c)}",
+              flush=True)
         if c["observed"] == 0:
             print("# warning: the every-sensor run recorded no observables", flush=True)
     print(load_after())
