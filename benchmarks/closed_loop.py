@@ -35,6 +35,7 @@ targets (1024 robots for whole 10-minute runs; one robot for one simulated hour)
 the benchmark environment (``bash benchmarks/setup_env.sh``):
 
     .venv-bench/bin/python benchmarks/closed_loop.py [--quick] [--robots 1 64] [--repeats 5]
+    python benchmarks/closed_loop.py --targets-only     # the targets alone (any environment)
 """
 
 from __future__ import annotations
@@ -260,8 +261,16 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per side (default 5)")
     ap.add_argument("--check-ticks", type=int, default=50, help="ticks compared accumulator by accumulator")
     ap.add_argument("--quick", action="store_true", help="3 repeats, shorter runs, no target runs")
+    ap.add_argument("--targets-only", action="store_true",
+                    help="only the project's targets (Worminator alone, no Brian2 needed): runs in any "
+                         "environment, also with PYTHONPATH=<an older tree>/src for a side-by-side")
     args = ap.parse_args(argv)
     repeats = 3 if args.quick else args.repeats
+    if args.targets_only:
+        print("# " + machine_line())
+        project_targets()
+        print(load_after())
+        return 0
     try:
         import brian2 as b2
     except ImportError:

@@ -18,6 +18,7 @@ map's neuron names (resolved once to index sets) and the motor readout.
 
 from __future__ import annotations
 
+import functools
 import math
 import sys
 from importlib import metadata
@@ -482,14 +483,21 @@ def _make_world(config: LoopConfig):
 
 def versions(physics: str = "kinematic") -> dict[str, str]:
     """Versions of worminator and the libraries a result depends on (mujoco's too for a
-    mujoco run)."""
-    out = {}
+    mujoco run); a new dict each call."""
+    return dict(_versions(physics))
+
+
+@functools.cache
+def _versions(physics: str) -> tuple[tuple[str, str], ...]:
+    # looked up once per process: each metadata.version parses a METADATA file (about 15 ms
+    # of CPU for the five, on every ClosedLoop.run; a 1024-robot minute runs in ~0.1 s)
+    out = []
     for pkg in ("worminator", "numpy", "numba", "networkx", "pyarrow") + (("mujoco",) if physics == "mujoco" else ()):
         try:
-            out[pkg] = metadata.version(pkg)
+            out.append((pkg, metadata.version(pkg)))
         except metadata.PackageNotFoundError:
-            out[pkg] = "unknown"
-    return out
+            out.append((pkg, "unknown"))
+    return tuple(out)
 
 
 def replay(path) -> tuple[Trajectories, Trajectories]:
