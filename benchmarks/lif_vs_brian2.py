@@ -16,10 +16,12 @@ of the C++ main loop). Our figure is the whole ``Simulation.run`` call (schedule
 included) after a warm-up call. Both sides run ``--repeats`` times (Brian2's runtime modes
 from a stored initial state, standalone by re-running the built program); medians and
 min-max are printed, and a ratio only where every run's spike counts are identical. Beside
-each wall time the CPU seconds are printed (ours and Brian2's runtime modes: this process's
-CPU time, all threads; standalone: the built program's, start-up included): on a shared,
-loaded host they say what the work cost where wall time mostly says how long it waited. The
-ratio stays the wall-time one. All in one process; needs ``.venv-bench``
+each wall time the CPU seconds are printed, and a CPU ratio beside the wall one (ours and
+Brian2's runtime modes: this process's CPU time, all threads). Note that Brian2's standalone
+"run" time is itself CPU time without OpenMP (its network.cpp times the main loop with
+std::clock(); with OpenMP, omp_get_wtime()), so its wall ratio compares our wall time with
+its CPU time: on a shared, loaded host, where our wall time is mostly waiting, read the CPU
+ratio. For OpenMP standalone the CPU figure is the whole program's (start-up included). All in one process; needs ``.venv-bench``
 (``bash benchmarks/setup_env.sh``):
 
     .venv-bench/bin/python benchmarks/lif_vs_brian2.py                 # B = 1, 64, 1024
@@ -203,8 +205,11 @@ def run_brian2_standalone(network, n_instances, n_ticks, events, dt_s, threads, 
             b2.device.run(directory=workdir, with_output=False, run_args=[])
             c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             timer.samples.append(float(b2.device._last_run_time))
-            # the whole program's CPU time (start-up and array I/O included, so an upper bound)
-            cpu.samples.append(c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
+            # Brian2's main-loop time is std::clock() (CPU time) without OpenMP, omp_get_wtime()
+            # (wall) with it; without OpenMP it is also the CPU figure, else the whole
+            # program's CPU time (start-up and array I/O included, so an upper bound)
+            cpu.samples.append(float(b2.device._last_run_time) if threads == 0 else
+                               c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
             counts.append(np.asarray(monitor.count[:], np.int64).reshape(n_instances, network.n_cells))
     finally:
         b2.device.reinit()
@@ -263,7 +268,7 @@ def main(argv=None) -> int:
             row = {"batch": B, "ticks": args.ticks, "events": int(events[0].size), "ours_median_s": timer.median,
                    "ours_min_s": timer.best, "ours_max_s": timer.worst, "ours_cpu_median_s": our_cpu.median,
                    "brian2": {}}
-            brian_timers = {}
+            brian_timers, brian_cpu = {}, {}
             print(f"B={B:5d}  worminator: {timer.seconds()} ({B * args.ticks / timer.median / 1e6:.2f} M "
                   f"instance-ticks/s median; {int(ours.sum())} spikes); CPU {our_cpu.median:.4g} s median")
             for mode in args.modes:
@@ -290,21 +295,26 @@ def main(argv=None) -> int:
                     their_cpu = t.pop("cpu")
                     t.update(cpu_median_s=their_cpu.median, agreement=agree, identical=same, run_median_s=theirs.median, run_min_s=theirs.best,
                              run_max_s=theirs.worst, runs=len(theirs.samples),
-                             ratio=theirs.median / timer.median if same else None)
+                             ratio=theirs.median / timer.median if same else None,
+                             cpu_ratio=their_cpu.median / our_cpu.median if same else None)
                     row["brian2"][label] = t
                     brian_timers[label] = theirs
+                    brian_cpu[label] = their_cpu
                     extra = f"; build {t['build_s']:.1f} s" if t["build_s"] > 0.05 else ""
                     print(f"B={B:5d}  brian2 {label:18s} {theirs.seconds()} run (CPU {their_cpu.median:.4g} s)"
                           f"{extra}; spike counts identical in "
                           f"{agree['instances_identical']}/{agree['instances']} instances "
                           f"({agree['spikes_ours']} vs {agree['spikes_brian2']} spikes; every run: "
-                          f"{'yes' if same else 'NO'}); ours is {ratio(theirs, timer, same)} faster")
+                          f"{'yes' if same else 'NO'}); ours is {ratio(theirs, timer, same)} faster "
+                          f"(CPU: {ratio(their_cpu, our_cpu, same)})")
             if row["brian2"]:
                 best_mode = min(row["brian2"], key=lambda m: row["brian2"][m]["run_median_s"])
                 row["best_brian2_mode"] = best_mode
                 row["ratio_to_best"] = row["brian2"][best_mode]["ratio"]
+                row["cpu_ratio_to_best"] = row["brian2"][best_mode]["cpu_ratio"]
                 print(f"B={B:5d}  => ours vs Brian2's best ({best_mode}): "
-                      f"{ratio(brian_timers[best_mode], timer, row['brian2'][best_mode]['identical'])}")
+                      f"{ratio(brian_timers[best_mode], timer, row['brian2'][best_mode]['identical'])}; CPU: "
+                      f"{ratio(brian_cpu[best_mode], our_cpu, row['brian2'][best_mode]['identical'])}")
             results.append(row)
     finally:
         shutil.rmtree(workroot, ignore_errors=True)

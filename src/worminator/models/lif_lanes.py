@@ -74,8 +74,19 @@ def _opaque(builder, value):
     """``value``, through an empty inline-asm register move LLVM cannot see into: stops it
     from turning ``store(select(m, load(p), x), p)`` into a masked store (vmaskmovpd, ~10x
     slower than a blend and a plain store on AMD Zen)."""
+    if not _target_has_avx():  # no masked stores to avoid, and no 256-bit register for "x"
+        return value
     fn = ir.FunctionType(value.type, [value.type])
     return builder.call(ir.InlineAsm(fn, "", "=x,0"), [value])
+
+
+def _target_has_avx() -> bool:
+    """Whether numba compiles for a CPU with AVX (NUMBA_CPU_FEATURES, else the host's)."""
+    import llvmlite.binding as llb
+    from numba.core import config
+
+    features = config.CPU_FEATURES if config.CPU_FEATURES is not None else llb.get_host_cpu_features().flatten()
+    return "+avx" in features.split(",")
 
 
 def _chunk_ptr(builder, row, c, vty):
