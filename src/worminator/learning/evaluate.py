@@ -165,16 +165,16 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     # the robots run in independent slices (candidates split evenly), one thread each: a
     # slice's brains and bodies step its whole episode with no per-tick barrier between
     # threads (numba's per-tick threads were 2.5x slower than one thread on a loaded machine)
-    if compiled is None:
-        compiled = not load_sensor_map(task.sensor_map).analogue
-    n_slices = rollout_threads(C * S, compiled=compiled) if threads is None else max(1, int(threads))
-    parts = [p for p in np.array_split(np.arange(C), n_slices) if p.size]
     # the body's components loaded once (each World would parse their files again)
     try:
         body = {"robot": load_robot(task.robot), "scanner": load_scanner(task.scanner),
                 "sensor_map": load_sensor_map(task.sensor_map), "motor_map": load_motor_map(task.motor_map)}
     except ConfigError as exc:
         raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) body: {exc}") from None
+    if compiled is None:
+        compiled = not body["sensor_map"].analogue
+    n_slices = rollout_threads(C * S, compiled=compiled) if threads is None else max(1, int(threads))
+    parts = [p for p in np.array_split(np.arange(C), n_slices) if p.size]
     arenas = {}
     for food, ss in groups.items():
         arenas[food] = arena = world_arena(task, food)
@@ -194,7 +194,8 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
             cc, sidx = cc.ravel(), sidx.ravel()
             n = cc.size
             try:
-                w = World(n, arena=arenas[food], **body, contact=task.contact, x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
+                w = World(n, arena=arenas[food], **body, contact=task.contact,
+                          x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
                           heading_rad=np.array([starts[s].heading_rad for s in sidx]))
             except ConfigError as exc:
                 raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: {exc}") from None
