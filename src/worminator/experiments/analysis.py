@@ -299,12 +299,11 @@ def _analyse(spec: ExperimentSpec, out: Path, figure_worker, drawn: dict[str, An
     if claim_rows:
         written += write_table(claim_rows, tables / "claims")
 
-    # -- figures (drawn meanwhile) ---------------------------------------------------------
-    left = iter(drawing.result())
-    figures = {name: drawn[name].result()[0] if name in drawn else next(left) for name in jobs}
-    for paths in figures.values():
-        written += paths
+    # -- figures (drawn meanwhile): the report names their files, known before they are
+    # written, so it is written while the worker still draws; then the drawings are awaited
+    from worminator.plots.experiments import figure_paths
 
+    figures = {name: figure_paths(out / "figures" / name) for name in jobs}
     results = {"name": spec.name, "fingerprint": spec.fingerprint(), "control": control.name,
                "conditions": cond_rows, "speed": speed_rows, "comparisons": comparisons,
                "reference": reference_rows, "claims": claim_rows}
@@ -313,6 +312,12 @@ def _analyse(spec: ExperimentSpec, out: Path, figure_worker, drawn: dict[str, An
     tmp = out / "report.md.tmp"
     tmp.write_text(report, encoding="utf-8")
     tmp.replace(out / "report.md")
+    left = iter(drawing.result())
+    for name in jobs:
+        paths = drawn[name].result()[0] if name in drawn else next(left)
+        if paths != figures[name]:  # a plot function that names its files otherwise
+            raise RuntimeError(f"figure {name!r} wrote {paths}, the report names {figures[name]}")
+        written += paths
     written += [out / "results.json", out / "report.md"]
     results["written"] = [str(p) for p in written]
     results["figures"] = {k: [str(p) for p in v] for k, v in figures.items()}

@@ -243,6 +243,11 @@ def _solve_layout(fig) -> None:
         fig.set_layout_engine(None)
 
 
+def figure_paths(path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
+    """The files a plot function of this module writes for ``path_stem``, in its order."""
+    return [Path(path_stem).with_suffix(f".{fmt}") for fmt in formats]
+
+
 def _save(fig, path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
     """Write the figure once per format; returns the paths.
 
@@ -255,8 +260,7 @@ def _save(fig, path_stem: str | Path, formats: Sequence[str] = ("png", "svg")) -
     path_stem.parent.mkdir(parents=True, exist_ok=True)
     _solve_layout(fig)
     out = []
-    for fmt in formats:
-        p = path_stem.with_suffix(f".{fmt}")
+    for fmt, p in zip(formats, figure_paths(path_stem, formats), strict=True):
         # SVG text as text (not one path per glyph): smaller files, editable labels, and
         # no glyph outlines to convert; a fixed salt for the SVG's element ids (else a random
         # one per file), so the same figure gives the same file wherever it is drawn
