@@ -29,6 +29,7 @@ from pathlib import Path
 import numba
 import numpy as np
 from numba import njit, types
+from numba._dispatcher import compute_fingerprint
 
 from worminator.body.motor_map import (
     BACKWARD,
@@ -332,13 +333,24 @@ class Periods:
 
     def __call__(self, n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act_state, fire_ptr, fire_cells,
                  touch, out, scratch, fault, sensed):
-        key = (numba.typeof(physics_dt), numba.typeof(brain), numba.typeof(sense_state), numba.typeof(act_state),
-               numba.typeof(scratch))
+        key = _types_key((physics_dt, brain, sense_state, act_state, scratch))
         calls = self._calls.get(key)
         if calls is None:
             calls = self._calls[key] = self.addresses(physics_dt, brain, sense_state, act_state, scratch)
         return self.kernel(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act_state, fire_ptr,
                            fire_cells, touch, out, scratch, fault, sensed, calls)
+
+
+def _types_key(values: tuple):
+    """A key that changes whenever numba would type ``values`` differently: numba's own
+    argument fingerprint (dtype, ndim, layout, writeable of every array, recursively; what
+    its dispatcher keys on, computed in C), else the numba types. ``numba.typeof`` of the
+    ~60 arrays in the arguments took about 20 ms per call, called once per chunk of 250
+    periods: 7x the kernel's own time for one robot."""
+    try:
+        return compute_fingerprint(values)
+    except NotImplementedError:  # a value numba's fingerprint does not cover
+        return tuple(numba.typeof(v) for v in values)
 
 
 _PERIODS: dict = {}
