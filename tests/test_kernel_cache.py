@@ -143,8 +143,12 @@ def test_the_derivation_sees_helpers_across_modules():
     assert "worminator.models.simd" in compiled_in([lif_lanes._run_lif_lanes_range])
     from worminator.loop import fused
 
-    assert {"worminator.body.kinematics", "worminator.models.busbice", "worminator.models.electrode_sets",
-            "worminator.loop.trajectory"} <= compiled_in([fused.run_periods])
+    # run_periods calls the body and brain kernels by address (kernel_calls.call_none_at):
+    # their code is not compiled in, the constants, records and helpers it uses are
+    got = compiled_in([fused.run_periods])
+    assert {"worminator.body.motor_map", "worminator.body.records", "worminator.engine.kernels",
+            "worminator.models.busbice", "worminator.loop.trajectory"} <= got
+    assert "worminator.body.kinematics" not in got
 
 
 MAIN = """
