@@ -225,7 +225,7 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     brains = [PopulationBrain(connectome, weights, row_c[a:b], order=task.order, readout=task.readout,
                               network=network) for a, b in spans]
 
-    def run_slice(k: int) -> None:
+    def run_slice(k: int) -> dict[str, np.ndarray]:
         for q in range(*slices[k]):
             a, b = spans[q]
             rec = (xs[:, a:b], ys[:, a:b], contact[:, a:b], touch[:, a:b], backward[:, a:b])
@@ -233,19 +233,26 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
                 _run_compiled(worlds[q], brains[q], n_ticks, brain_dt_s, *rec)
             else:
                 _step_episode(task, [worlds[q]], [(0, b - a)], brains[q], n_ticks, brain_dt_s, *rec)
+        # the slice's measures in its own thread (numpy lets go of the GIL on the big arrays,
+        # so the slices' measures overlap); every measure is a robot's own (one column each,
+        # summed as one contiguous row), so they are those of the whole batch at once
+        q0, q1 = slices[k]
+        lo_k, hi_k = spans[q0][0], spans[q1 - 1][1]
+        cols = slice(lo_k, hi_k)
+        return _measures(task, starts, worlds[q0:q1], [(a - lo_k, b - lo_k) for a, b in spans[q0:q1]],
+                         xs[:, cols], ys[:, cols], contact[:, cols], touch[:, cols], backward[:, cols], brain_dt_s)
 
     if len(slices) == 1:
-        run_slice(0)
+        measured = [run_slice(0)]
     else:
         from concurrent.futures import ThreadPoolExecutor
 
         with ThreadPoolExecutor(max_workers=len(slices), thread_name_prefix="rollout") as pool:
-            list(pool.map(run_slice, range(len(slices))))  # list(): a slice's error is raised here
-    m = _measures(task, starts, worlds, spans, xs, ys, contact, touch, backward, brain_dt_s)
+            measured = list(pool.map(run_slice, range(len(slices))))  # list(): a slice's error is raised here
     out = {}
-    for k, v in m.items():
+    for k in measured[0]:
         out[k] = np.empty((C, S))
-        out[k][row_c, row_s] = v
+        out[k][row_c, row_s] = np.concatenate([m[k] for m in measured])
     return out
 
 
@@ -438,7 +445,9 @@ def _measures(task, starts, worlds, spans, xs, ys, contact, touch, backward, dt_
     gy = np.floor(ys / COVERAGE_GRID_M).astype(np.int64)
     span = int(max(gx.max() - gx.min(), gy.max() - gy.min())) + 1
     code = (gx - gx.min()) * span + (gy - gy.min())
-    cov = np.array([np.unique(code[:, b]).size for b in range(B)], np.float64)
+    # cells visited per robot: distinct codes in its column (sorted, then counted where they change)
+    ordered = np.sort(code, axis=0)
+    cov = (1 + (ordered[1:] != ordered[:-1]).sum(axis=0)).astype(np.float64)
     t_onset = touch & ~np.vstack([np.zeros((1, B), bool), touch[:-1]])
     window = int(round(REVERSAL_WINDOW_S / dt_s))
     csum = np.vstack([np.zeros((1, B), np.int64), np.cumsum(backward, axis=0)])
