@@ -95,8 +95,8 @@ def call_none_at(typingctx, address, args):
     from :func:`address_of`: :func:`call_at` without the dispatcher. The caller's compile
     then neither compiles nor loads the callee (its return type is known), so the two can
     compile at the same time, in different processes, and a callee the run never reaches
-    never compiles (issue 10: the first run). The same intrinsic as
-    ``learning.episode_kernel``'s."""
+    never compiles (issue 10: the first run). Used by ``loop.fused.run_periods`` and
+    ``learning.episode_kernel.run_episode``."""
     if not isinstance(args, types.BaseTuple):
         return None
     want = tuple(canonical(t) for t in args.types)
