@@ -14,6 +14,7 @@ import sys
 from collections import Counter
 
 import pytest
+from compile_events import RECORDER
 
 # Records the worminator dispatcher of every numba compile (one event per signature, nested
 # compiles included) while the default closed loop runs 60 s: long enough that its robots
@@ -21,23 +22,7 @@ import pytest
 # compiling half of them, whose events this process would not see).
 CHILD = r"""
 import json
-from numba.core import event
-
-compiled = []
-
-
-class Recorder(event.Listener):
-    def on_start(self, ev):
-        pass
-
-    def on_end(self, ev):
-        fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
-        if fn is not None and fn.__module__.startswith("worminator"):
-            compiled.append(f"{fn.__module__}.{fn.__qualname__}")
-
-
-event.register("numba:compile", Recorder())
-from worminator.loop import ClosedLoop, LoopConfig
+""" + RECORDER + r"""from worminator.loop import ClosedLoop, LoopConfig
 
 ClosedLoop(LoopConfig(n_robots=10)).run(60.0)
 print(json.dumps(compiled))

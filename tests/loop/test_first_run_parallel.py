@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 import pytest
+from compile_events import RECORDER
 
 from worminator import kernel_cache
 from worminator.loop import ClosedLoop, LoopConfig, fused
@@ -24,23 +25,7 @@ from worminator.loop import ClosedLoop, LoopConfig, fused
 CHILD = r"""
 import hashlib, json
 import numpy as np
-from numba.core import event
-
-compiled = []
-
-
-class Recorder(event.Listener):
-    def on_start(self, ev):
-        pass
-
-    def on_end(self, ev):
-        fn = getattr((ev.data or {}).get("dispatcher"), "py_func", None)
-        if fn is not None and fn.__module__.startswith("worminator"):
-            compiled.append(f"{fn.__module__}.{fn.__qualname__}")
-
-
-event.register("numba:compile", Recorder())
-from worminator.loop import ClosedLoop, LoopConfig
+""" + RECORDER + r"""from worminator.loop import ClosedLoop, LoopConfig
 
 loop = ClosedLoop(LoopConfig(n_robots=10))
 traj = loop.run(20.0)
