@@ -201,7 +201,7 @@ class Brian2Candidate:
         if self._t != self.n_ticks:
             raise RuntimeError(f"Brian2 ran {self._t} steps, not {self.n_ticks}")
         backward = np.zeros_like(self.contact)  # the differential map runs no backward programs
-        return _measures(self.task, self.starts, [world], [(0, S)], self.xs, self.ys, self.contact, self.touch,
+        return _measures(self.task, [world], [(0, S)], self.xs, self.ys, self.contact, self.touch,
                          backward, self.dt_s)
 
     def evaluate(self, weights: np.ndarray) -> dict[str, np.ndarray]:

@@ -52,13 +52,18 @@ def test_compiled_episode_records_touches_and_backward_programs(worm, monkeypatc
     weights = _population(task, worm, 2, 3)
     starts = task.train_starts[:4]
     seen = []
-    measures = ev._measures
+    measures, compiled_measures = ev._measures, ev._compiled_measures
 
-    def keep(task, starts, worlds, spans, xs, ys, contact, touch, backward, dt_s):
+    def keep(task, worlds, spans, xs, ys, contact, touch, backward, dt_s):
         seen.append([a.copy() for a in (xs, ys, contact, touch, backward)])
-        return measures(task, starts, worlds, spans, xs, ys, contact, touch, backward, dt_s)
+        return measures(task, worlds, spans, xs, ys, contact, touch, backward, dt_s)
+
+    def keep_compiled(task, world, records, dt_s):
+        seen.append([a.copy() for a in records])
+        return compiled_measures(task, world, records, dt_s)
 
     monkeypatch.setattr(ev, "_measures", keep)
+    monkeypatch.setattr(ev, "_compiled_measures", keep_compiled)
     _assert_same(ev.rollout(task, worm, weights, starts, threads=1, compiled=True),
                  ev.rollout(task, worm, weights, starts, threads=1, compiled=False))
     (fast, slow) = seen

@@ -214,33 +214,44 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     for w in worlds:
         w.sense_period_s = brain_dt_s
     n_ticks = int(math.floor(task.episode_s / brain_dt_s + 1e-9))
-    xs = np.empty((n_ticks + 1, B))
-    ys = np.empty((n_ticks + 1, B))
-    contact = np.zeros((n_ticks, B), bool)
-    touch = np.zeros((n_ticks, B), bool)
-    backward = np.zeros((n_ticks, B), bool)
     # one brain per world (its robots' instances in its rows' order): a world's episode is
-    # one unit of work, its robots independent of every other world's
+    # one unit of work, its robots independent of every other world's. Each brain holds its
+    # own candidates' weights only (instances renumbered to them): the weights' set-up
+    # (CSR order, integer widths, the state's headroom) is done once per candidate
     network = brain_network(connectome, order=task.order, readout=task.readout)
-    brains = [PopulationBrain(connectome, weights, row_c[a:b], order=task.order, readout=task.readout,
-                              network=network) for a, b in spans]
+    brains = []
+    for a, b in spans:
+        own, local = np.unique(row_c[a:b], return_inverse=True)
+        brains.append(PopulationBrain(connectome, weights[own], local, order=task.order, readout=task.readout,
+                                      network=network))
 
-    def run_slice(k: int) -> dict[str, np.ndarray]:
-        for q in range(*slices[k]):
-            a, b = spans[q]
-            rec = (xs[:, a:b], ys[:, a:b], contact[:, a:b], touch[:, a:b], backward[:, a:b])
-            if compiled:
-                _run_compiled(worlds[q], brains[q], n_ticks, brain_dt_s, *rec)
-            else:
-                _step_episode(task, [worlds[q]], [(0, b - a)], brains[q], n_ticks, brain_dt_s, *rec)
-        # the slice's measures in its own thread (numpy lets go of the GIL on the big arrays,
-        # so the slices' measures overlap); every measure is a robot's own (one column each,
-        # summed as one contiguous row), so they are those of the whole batch at once
-        q0, q1 = slices[k]
-        lo_k, hi_k = spans[q0][0], spans[q1 - 1][1]
-        cols = slice(lo_k, hi_k)
-        return _measures(task, starts, worlds[q0:q1], [(a - lo_k, b - lo_k) for a, b in spans[q0:q1]],
-                         xs[:, cols], ys[:, cols], contact[:, cols], touch[:, cols], backward[:, cols], brain_dt_s)
+    if compiled:
+        # each world's episode and then its measures in one compiled call each, in the
+        # slice's thread (both let go of the GIL): only (B,) measures come back
+        def run_slice(k: int) -> dict[str, np.ndarray]:
+            parts = [_compiled_measures(task, worlds[q], _run_compiled(worlds[q], brains[q], n_ticks, brain_dt_s),
+                                        brain_dt_s) for q in range(*slices[k])]
+            return {name: np.concatenate([m[name] for m in parts]) for name in parts[0]}
+    else:
+        xs = np.empty((n_ticks + 1, B))
+        ys = np.empty((n_ticks + 1, B))
+        contact = np.zeros((n_ticks, B), bool)
+        touch = np.zeros((n_ticks, B), bool)
+        backward = np.zeros((n_ticks, B), bool)
+
+        def run_slice(k: int) -> dict[str, np.ndarray]:
+            for q in range(*slices[k]):
+                a, b = spans[q]
+                _step_episode(task, [worlds[q]], [(0, b - a)], brains[q], n_ticks, brain_dt_s, xs[:, a:b],
+                              ys[:, a:b], contact[:, a:b], touch[:, a:b], backward[:, a:b])
+            # the slice's measures in its own thread (numpy lets go of the GIL on the big
+            # arrays, so the slices' measures overlap); every measure is a robot's own (one
+            # column each, summed as one contiguous row), so they are those of the whole batch
+            q0, q1 = slices[k]
+            lo_k, hi_k = spans[q0][0], spans[q1 - 1][1]
+            cols = slice(lo_k, hi_k)
+            return _measures(task, worlds[q0:q1], [(a - lo_k, b - lo_k) for a, b in spans[q0:q1]], xs[:, cols],
+                             ys[:, cols], contact[:, cols], touch[:, cols], backward[:, cols], brain_dt_s)
 
     if len(slices) == 1:
         measured = [run_slice(0)]
@@ -272,12 +283,11 @@ def rollout_threads(n_robots: int, *, compiled: bool = True) -> int:
     return max(1, min(most, 1 + int(max(idle, 0.0))))
 
 
-def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: float, xs, ys, contact, touch,
-                  backward) -> None:
+def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: float) -> tuple[np.ndarray, ...]:
     """One world's episode (its b robots, brain instance k = robot k) in compiled calls of
     :func:`~worminator.learning.episode_kernel.run_episode` (one, unless the brain's state
-    must widen on the way), recording as :func:`_step_episode` does: xs, ys (n_ticks + 1, b),
-    contact, touch, backward (n_ticks, b), in place."""
+    must widen on the way). Returns its records, as :func:`_step_episode` records them:
+    xs, ys (n_ticks + 1, b) float64, contact, touch, backward (n_ticks, b) bool, C-contiguous."""
     from worminator.kernel_calls import address_of
     from worminator.learning.brains import tick_lanes
     from worminator.learning.episode_kernel import run_episode
@@ -285,12 +295,10 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
     b = world.n_robots
     smap = world.sensor_map
     fire_sets = brain.fire_sets(smap)
-    # the world's own contiguous records, copied out at the end: the kernel's argument
-    # types are then the same for every slice (a column slice of the shared arrays would be
-    # contiguous for one slice, strided for two: a second compile), and each thread writes
-    # its own memory
-    own = (np.empty(xs.shape), np.empty(ys.shape), np.zeros(contact.shape, np.bool_),
-           np.zeros(touch.shape, np.bool_), np.zeros(backward.shape, np.bool_))
+    # the world's own contiguous records: the kernels' argument types are the same for
+    # every slice (one compile), and each thread writes its own memory
+    own = (np.empty((n_ticks + 1, b)), np.empty((n_ticks + 1, b)), np.zeros((n_ticks, b), np.bool_),
+           np.zeros((n_ticks, b), np.bool_), np.zeros((n_ticks, b), np.bool_))
     own[0][0], own[1][0] = world.x_m, world.y_m
     sense_state, act_state = world.sense_state(), world.act_state()
     ticked, no_pause = np.zeros(b, np.bool_), np.zeros(b, np.bool_)
@@ -309,10 +317,21 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
         run_episode(t, t + n, float(dt_s), busbice_motor, touch_outcome, args, choice, sense_state, act_state,
                     scratch, own, (sense, lanes, act))
         t += n
-    for out, rec in zip((xs, ys, contact, touch, backward), own, strict=True):
-        out[...] = rec
     for _ in range(n_ticks):  # as World.act keeps it, one period at a time
         world.time_s += dt_s
+    return own
+
+
+def _compiled_measures(task: Task, world: World, records: tuple[np.ndarray, ...], dt_s: float) -> dict[str, np.ndarray]:
+    """One world's measures (name -> (b,)) from its :func:`_run_compiled` records, in one
+    compiled pass (:func:`~worminator.learning.episode_measures.measure_world`): the numbers
+    :func:`_measures` gives for the same records."""
+    from worminator.learning.episode_measures import measure_world
+
+    food = _food_m(world.arena)
+    control = control_point(task, world.arena, food[0]) if food.shape[0] else (np.nan, np.nan)
+    return measure_world(*records, food, control, radius_m=task.radius_m, grid_m=COVERAGE_GRID_M,
+                         reversal_window_s=REVERSAL_WINDOW_S, dt_s=dt_s)
 
 
 def _step_episode(task, worlds, spans, brain, n_ticks, brain_dt_s, xs, ys, contact, touch, backward) -> None:
@@ -414,14 +433,20 @@ def _apply_analogue(analogue, worlds, spans, ticked, brain: PopulationBrain) -> 
     return clamps
 
 
-def _measures(task, starts, worlds, spans, xs, ys, contact, touch, backward, dt_s) -> dict[str, np.ndarray]:
-    """Per-row measures (B,) from the recorded positions (T+1, B) and events (T, B)."""
+def _food_m(arena: Arena) -> np.ndarray:
+    """(F, 2) the centres of the arena's food sources (F may be 0)."""
+    return np.array([f.center_m for f in arena.fields if f.kind == "food"], np.float64).reshape(-1, 2)
+
+
+def _measures(task, worlds, spans, xs, ys, contact, touch, backward, dt_s) -> dict[str, np.ndarray]:
+    """Per-row measures (B,) from the recorded positions (T+1, B) and events (T, B): the
+    reference (numpy) computation; the compiled episodes use :func:`_compiled_measures`."""
     B = xs.shape[1]
     T = contact.shape[0]
     d = np.full_like(xs, np.nan)
     dc = np.full_like(xs, np.nan)
     for w, (a, b) in zip(worlds, spans, strict=True):
-        food = np.array([f.center_m for f in w.arena.fields if f.kind == "food"], np.float64).reshape(-1, 2)
+        food = _food_m(w.arena)
         if food.shape[0]:
             dd = np.hypot(xs[:, a:b, None] - food[:, 0], ys[:, a:b, None] - food[:, 1])
             d[:, a:b] = dd.min(axis=2)

@@ -235,7 +235,7 @@ def evaluate_klinotaxis(task, starts=None, controller: Klinotaxis | TurnWhenFall
     ys = np.concatenate([r.y_m for r in runs], axis=1)
     contact = np.concatenate([r.contact for r in runs], axis=1)
     never = np.zeros_like(contact)  # no touch reflex, no reversal programs
-    m = _measures(task, starts, worlds, spans, xs, ys, contact, never, never, runs[0].dt_s)
+    m = _measures(task, worlds, spans, xs, ys, contact, never, never, runs[0].dt_s)
     back = np.argsort(np.array(order), kind="stable")
     measures = {k: np.asarray(v, np.float64)[back][None, :] for k, v in m.items()}
     fit = np.zeros((1, len(starts)))
