@@ -60,7 +60,12 @@ def _lanes(context, dtype):
 #: (~200 instructions per row) and to masked stores (slow on AMD); 4-lane chunks turn a
 #: mask into vpand + vpcmpeqq and back into one vmovmskpd
 CHUNK = 4
+#: chunks the pull keeps in registers per pass over a cell's in-edges (one accumulator each)
 PULL_GROUP = 4
+#: lanes of a group: a block's lanes are worked on in whole groups (a block of 32 instances
+#: costs half the vector work of a full one)
+GROUP_CHUNKS = 4
+GROUP_LANES = GROUP_CHUNKS * CHUNK
 
 
 def _chunk_bits(builder, bits, c):
@@ -95,13 +100,14 @@ def _chunk_ptr(builder, row, c, vty):
 
 
 @intrinsic
-def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes):
+def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes, n_groups):
     """Row i in the lanes of ``lanes`` (the others hold v and refractory, and do not fire):
     refractory lanes count down and hold v; the others integrate exactly,
     v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits).
     ``v_inf``: (N, LIF_LANES) rows, or one value for every lane of row i. In CHUNK-lane
-    chunks."""
-    sig = types.void(v, refractory, fired, v_inf, i, decay, threshold, lanes)
+    chunks, only the first ``n_groups`` groups of GROUP_LANES lanes (a narrower block leaves
+    the rest untouched: no work on lanes that hold no instance)."""
+    sig = types.void(v, refractory, fired, v_inf, i, decay, threshold, lanes, n_groups)
 
     def codegen(context, builder, sig, args):
         v_a = context.make_array(sig.args[0])(context, builder, args[0])
@@ -122,35 +128,50 @@ def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, 
         thr = _splat(builder, args[6], fv)
         zero = ir.Constant(rv, [0] * CHUNK)
         one = ir.Constant(rv, [1] * CHUNK)
-        bits = ir.Constant(_I64, 0)
-        for c in range(LIF_LANES // CHUNK):
-            on = _chunk_bits(builder, args[7], c)
-            rp = _chunk_ptr(builder, rrow, c, rv)
-            r = _vload(builder, rp)
-            busy = builder.icmp_signed(">", r, zero)
-            _vstore(builder, builder.select(builder.and_(busy, on), builder.sub(r, one), r), rp)
-            hold = builder.or_(busy, builder.not_(on))
-            vp = _chunk_ptr(builder, vrow, c, fv)
-            old = _vload(builder, vp)
-            vinf = vinf_splat if vinf_splat is not None else _vload(builder, _chunk_ptr(builder, virow, c, fv))
-            x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), decay))
-            _vstore(builder, builder.select(hold, _opaque(builder, old), x), vp)
-            fire = builder.and_(builder.not_(hold), builder.fcmp_ordered(">", x, thr))
-            nib = builder.zext(builder.bitcast(fire, ir.IntType(CHUNK)), _I64)
-            bits = builder.or_(bits, builder.shl(nib, ir.Constant(_I64, CHUNK * c)))
-        builder.store(bits, builder.gep(f_a.data, [i]))
+        bits_slot = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
+        for g in range(LIF_LANES // GROUP_LANES):
+            # a runtime guard per group of chunks; the code inside stays unrolled
+            with builder.if_then(builder.icmp_signed(">", args[8], ir.Constant(_I64, g))):
+                for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
+                    on = _chunk_bits(builder, args[7], c)
+                    rp = _chunk_ptr(builder, rrow, c, rv)
+                    r = _vload(builder, rp)
+                    busy = builder.icmp_signed(">", r, zero)
+                    _vstore(builder, builder.select(builder.and_(busy, on), builder.sub(r, one), r), rp)
+                    hold = builder.or_(busy, builder.not_(on))
+                    vp = _chunk_ptr(builder, vrow, c, fv)
+                    old = _vload(builder, vp)
+                    vinf = vinf_splat if vinf_splat is not None else _vload(builder, _chunk_ptr(builder, virow, c, fv))
+                    x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), decay))
+                    _vstore(builder, builder.select(hold, _opaque(builder, old), x), vp)
+                    fire = builder.and_(builder.not_(hold), builder.fcmp_ordered(">", x, thr))
+                    nib = builder.zext(builder.bitcast(fire, ir.IntType(CHUNK)), _I64)
+                    builder.store(builder.or_(builder.load(bits_slot), builder.shl(nib, ir.Constant(_I64, CHUNK * c))),
+                                  bits_slot)
+        builder.store(builder.load(bits_slot), builder.gep(f_a.data, [i]))
         return context.get_dummy_value()
 
     return sig, codegen
 
 
+def _chunk_sign_mask(builder, bits_splat, c):
+    """Lanes 4c..4c+3 of the lane bits (``bits_splat``: the int64 bits in every element of a
+    <4 x i64>) -> <4 x i1>, by moving each lane's bit to the sign bit (one vpsllvq): a blend
+    reads only the sign bit, so LLVM drops the compare. One vector operation fewer per chunk
+    than :func:`_chunk_bits` (and + compare), in the pull's inner loop."""
+    vty = bits_splat.type
+    shifts = ir.Constant(vty, [63 - (CHUNK * c + k) for k in range(CHUNK)])
+    return builder.icmp_signed("<", builder.shl(bits_splat, shifts), ir.Constant(vty, [0] * CHUNK))
+
+
 @intrinsic
-def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
-    """v[i] += in_w[k] in the lanes where in_pre[k] fired, for k in lo..hi-1 in order.
-    In-edges whose pre fired in no lane are dropped first (scratch ``masks``, ``weights``,
-    at least hi - lo long): they would add nothing. Then PULL_GROUP chunks of CHUNK lanes
-    at a time, one accumulator register each, loop over the kept edges (in L1)."""
-    sig = types.void(v, fired, in_pre, in_w, lo, hi, i, masks, weights)
+def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights, n_groups):
+    """v[i] += in_w[k] in the lanes where in_pre[k] fired, for k in lo..hi-1 in order, in the
+    first ``n_groups`` groups of GROUP_LANES lanes. In-edges whose pre fired in no lane are
+    dropped first (scratch ``masks``, ``weights``, at least hi - lo long): they would add
+    nothing. Then PULL_GROUP chunks of CHUNK lanes at a time, one accumulator register each,
+    loop over the kept edges (in L1)."""
+    sig = types.void(v, fired, in_pre, in_w, lo, hi, i, masks, weights, n_groups)
 
     def codegen(context, builder, sig, args):
         v_a = context.make_array(sig.args[0])(context, builder, args[0])
@@ -161,6 +182,7 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
         ws_a = context.make_array(sig.args[8])(context, builder, args[8])
         lo, hi, i = args[4], args[5], args[6]
         fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
+        iv = ir.VectorType(_I64, CHUNK)
         count = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
         with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
             k = builder.add(lo, loop.index)
@@ -171,24 +193,26 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights):
             live = builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(_I64, 0)), _I64)
             builder.store(builder.add(n, live), count)
         n_live = builder.load(count)
+        n_chunks = builder.mul(args[9], ir.Constant(_I64, GROUP_CHUNKS))
         vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
         # PULL_GROUP chunks per pass over the edges: independent accumulators hide the
         # add + blend latency (one chunk alone is latency-bound, ~4 cycles per edge)
         slots = [cgutils.alloca_once(builder, fv) for _ in range(PULL_GROUP)]
         for g in range(LIF_LANES // CHUNK // PULL_GROUP):
             chunks = [g * PULL_GROUP + q for q in range(PULL_GROUP)]
-            ptrs = [_chunk_ptr(builder, vrow, c, fv) for c in chunks]
-            for slot, vp in zip(slots, ptrs, strict=True):
-                builder.store(_vload(builder, vp), slot)
-            with cgutils.for_range(builder, n_live) as loop:
-                bits = builder.load(builder.gep(m_a.data, [loop.index]))
-                w = _splat(builder, builder.load(builder.gep(ws_a.data, [loop.index])), fv)
-                for slot, c in zip(slots, chunks, strict=True):
-                    m = _chunk_bits(builder, bits, c)
-                    cur = builder.load(slot)
-                    builder.store(builder.select(m, builder.fadd(cur, w), cur), slot)
-            for slot, vp in zip(slots, ptrs, strict=True):
-                _vstore(builder, builder.load(slot), vp)
+            with builder.if_then(builder.icmp_signed(">", n_chunks, ir.Constant(_I64, chunks[0]))):
+                ptrs = [_chunk_ptr(builder, vrow, c, fv) for c in chunks]
+                for slot, vp in zip(slots, ptrs, strict=True):
+                    builder.store(_vload(builder, vp), slot)
+                with cgutils.for_range(builder, n_live) as loop:
+                    bits = _splat(builder, builder.load(builder.gep(m_a.data, [loop.index])), iv)
+                    w = _splat(builder, builder.load(builder.gep(ws_a.data, [loop.index])), fv)
+                    for slot, c in zip(slots, chunks, strict=True):
+                        m = _chunk_sign_mask(builder, bits, c)
+                        cur = builder.load(slot)
+                        builder.store(builder.select(m, builder.fadd(cur, w), cur), slot)
+                for slot, vp in zip(slots, ptrs, strict=True):
+                    _vstore(builder, builder.load(slot), vp)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -224,10 +248,11 @@ def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
-def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
+def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
                          inst_cell, rec_cells, rec_v, rec_spikes, spike_count, left, right, motor, active):
-    """Blocks blk_lo..blk_hi-1 of LIF_LANES instances, all ticks; arguments as run_lif."""
+    """Instances inst_lo..inst_hi-1 in blocks of up to LIF_LANES (the last may be narrower),
+    all ticks; arguments as run_lif."""
     n_ticks = shared_ptr.shape[0] - 1
     n_inst, n_cells = v.shape
     n_edges = post.shape[0]
@@ -263,10 +288,10 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
     stim_list = np.empty(n_cells, dtype=np.int64)
     total_l = np.zeros(LIF_LANES, dtype=np.int64)
     total_r = np.zeros(LIF_LANES, dtype=np.int64)
-    for blk in range(blk_lo, blk_hi):
-        b0 = blk * LIF_LANES
-        n_lanes = min(n_inst, b0 + LIF_LANES) - b0
+    for b0 in range(inst_lo, inst_hi, LIF_LANES):
+        n_lanes = min(inst_hi, b0 + LIF_LANES) - b0
         lanes = np.int64(-1) if n_lanes == 64 else (np.int64(1) << n_lanes) - 1
+        n_groups = (n_lanes + GROUP_LANES - 1) // GROUP_LANES
         # the block's state, transposed to cells x lanes (read along the (B, N) rows);
         # padding lanes: zeros, never active. For one-tick calls (a closed loop) this copy
         # in and out costs more than the tick itself (~2 cycles per value, strided writes).
@@ -292,9 +317,9 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
                     if active[t, b0 + l]:
                         on |= np.int64(1) << l
             for i in range(n_cells):
-                _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], on)
+                _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], on, n_groups)
             for i in range(n_cells):
-                _lif_pull(vb, fired, in_pre, in_w, in_ptr[i], in_ptr[i + 1], i, masks, weights)
+                _lif_pull(vb, fired, in_pre, in_w, in_ptr[i], in_ptr[i + 1], i, masks, weights, n_groups)
             # electrode-fired cells deliver, per instance, in the order of its set
             for l in range(n_lanes):
                 if (on >> l) & 1 == 0:
@@ -344,17 +369,33 @@ def _run_lif_lanes_range(blk_lo, blk_hi, v, i_ext, refractory_left, decay, v_res
                 spike_count[b0 + l, i] += count[i, l]
 
 
+def lane_split(n_instances, n_threads):
+    """Instance boundaries (k + 1,) of k = min(n_threads, ...) contiguous shares, cut at
+    multiples of GROUP_LANES and as even as that allows: a batch of 64 on two threads is two
+    blocks of 32 lanes (the kernel works on whole groups only, so half the vector work each)
+    rather than one block of 64 on one thread."""
+    k = max(1, min(n_threads, (n_instances + GROUP_LANES - 1) // GROUP_LANES))
+    cuts = [0]
+    for c in range(1, k):
+        cut = round(c * n_instances / k / GROUP_LANES) * GROUP_LANES
+        cuts.append(min(max(cut, cuts[-1] + GROUP_LANES), n_instances))
+    cuts.append(n_instances)
+    return [c for n, c in enumerate(cuts) if n == 0 or c > cuts[n - 1]]
+
+
 def run_lif_lanes(v, *args):
     """:func:`worminator.models.lif.run_lif` (same arguments and results) for wide batches:
-    blocks of LIF_LANES instances, split over threads (GIL-free kernels)."""
-    n = int(n_lif_blocks(v.shape[0]))
-    k = min(n, nb.get_num_threads())
-    if k <= 1:
-        _run_lif_lanes_range(0, n, v, *args)
+    the instances split over threads (:func:`lane_split`; GIL-free kernels), each share in
+    blocks of up to LIF_LANES instances."""
+    n_ticks = args[12].shape[0] - 1  # args[12]: shared_ptr (T+1,)
+    # a short call (a closed loop's one tick) is not worth a hand-off to another thread
+    cuts = lane_split(v.shape[0], nb.get_num_threads() if v.shape[0] * n_ticks >= 4096 else 1)
+    if len(cuts) <= 2:
+        _run_lif_lanes_range(0, v.shape[0], v, *args)
         return
     pool = _thread_pool()
-    futures = [pool.submit(_run_lif_lanes_range, c * n // k, (c + 1) * n // k, v, *args) for c in range(1, k)]
-    _run_lif_lanes_range(0, n // k, v, *args)  # the calling thread's share: one hand-off fewer
+    futures = [pool.submit(_run_lif_lanes_range, cuts[c], cuts[c + 1], v, *args) for c in range(1, len(cuts) - 1)]
+    _run_lif_lanes_range(cuts[0], cuts[1], v, *args)  # the calling thread's share: one hand-off fewer
     for f in futures:
         f.result()
 
