@@ -51,9 +51,12 @@ from worminator.models.busbice import _lanes_blocks, _run_busbice_range, n_lane_
 PER_INSTANCE_MAX = 8
 
 #: at least this fraction of a slice's brains ticking: the lane kernel runs on the slice's
-#: state in place with the idle lanes masked (about 19 us per block of 64 robots here),
-#: rather than on the ticking brains mapped onto lanes (about 53 us per 64 ticking brains:
-#: their columns are copied in and out).
+#: state in place with the idle lanes masked, rather than on the ticking brains gathered
+#: into a block of their own (:func:`run_periods`: from a robot-major copy of the slice's
+#: state, so a brain's gather reads one contiguous row). Measured at 1024 robots (phase
+#: split, benchmarks/closed_loop.py --phases): in place, every lane of the slice costs
+#: about what a gathered ticking brain costs, gathering included, plus the switch of the
+#: slice's state between the two layouts (a full transposition each way).
 IN_PLACE_MIN_FRACTION = 0.35
 
 #: slices of fewer robots than this tick every brain with the per-instance kernel: the lane
@@ -105,6 +108,22 @@ def _first_fault(overflow, n_rows):
         if overflow[r, 0] >= 0:
             return r
     return -1
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _load_rows(accT, lo, own):
+    """own[k, i] = accT[i, lo + k]: the slice's state, robot-major. own: (b, N)."""
+    for i in range(accT.shape[0]):
+        for k in range(own.shape[0]):
+            own[k, i] = accT[i, lo + k]
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _store_rows(own, accT, lo):
+    """accT[i, lo + k] = own[k, i]: the inverse of :func:`_load_rows`."""
+    for i in range(accT.shape[0]):
+        for k in range(own.shape[0]):
+            accT[i, lo + k] = own[k, i]
 
 
 def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
@@ -174,6 +193,17 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     ev = np.zeros(0, accT.dtype)
     e3 = np.zeros((0, 0, 0), accT.dtype)
     e3b = np.zeros((0, 0, 0), np.bool_)
+    # The slice's brain state lives in one of two layouts during this call. accT (N, B) is
+    # cells-major: the lane kernel ticks a block of 64 consecutive robots there in place,
+    # but a scattered set of ticking robots is 64 columns per cell row, a cache line each.
+    # ``own`` (b, N) is the slice's state robot-major: gathering a ticking brain into the
+    # ``work`` block is one contiguous row (about 4x less memory traffic than the columns,
+    # and it streams). A brain's numbers do not depend on its lane or block (the lanes are
+    # independent), so where the state lives changes no result.
+    n_cells = accT.shape[0]
+    own = np.empty((b, n_cells), accT.dtype)
+    work = np.empty((n_cells, b), accT.dtype)
+    in_acc = True  # accT holds the slice's current state (else own does)
     fault[0] = -1
     for p in range(n_periods):
         # 1. sense
@@ -192,43 +222,70 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
         if 0 < n_act and (n_act < PER_INSTANCE_MAX or calls[3][1] == NO_CALL[1]):
             for q in range(n_act):
                 r = lanes[q]
+                k = r - lo
+                if not in_acc:  # the per-instance kernel reads robot r's column of accT
+                    for i in range(n_cells):
+                        accT[i, r] = own[k, i]
                 # robot r's electrode set at inst_ptr[r:r+2], the entries its kernel reads
                 n = chosen_sets_csr(fire_ptr, fire_cells, choice[q:q + 1], inst_ptr[r:r + 2], inst_cell)
                 call_none_at(calls[2],
                          (r, r + 1, acc, threshold, can_fire, out_ptr, out_post, weight, synchronous, left_cells,
                          right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell[:n], z1, e, ev, e, ev,
                          headroom, e, e3, e3b, motor, overflow))
+                if not in_acc:
+                    for i in range(n_cells):
+                        own[k, i] = accT[i, r]
                 if overflow[r, 0] >= 0:
                     fault[0], fault[1], fault[2] = p, overflow[r, 1], r
+                    if not in_acc:
+                        _store_rows(own, accT, lo)
                     return p
                 ml[r - lo] = motor[0, r, 0]
                 mr[r - lo] = motor[0, r, 1]
         elif n_act > 0:
             # the lane kernel: over the whole slice in place (idle lanes masked) when many
-            # tick, else over just the ticking brains' columns. One call site for both, with
-            # arguments of the same types (strided 'A' views of the state and the mask): the
-            # lane kernel compiles once, and its inlined call is lowered once, not twice.
+            # tick, else over just the ticking brains, gathered into ``work`` (every lane
+            # active) and put back after. One call site for both, with arguments of the same
+            # types (strided 'A' views of the state and the mask): the lane kernel compiles
+            # once, and its inlined call is lowered once, not twice.
             in_place = n_act >= IN_PLACE_MIN_FRACTION * b
             if in_place:
+                if not in_acc:
+                    _store_rows(own, accT, lo)
+                    in_acc = True
                 for k in range(b):
                     mask[0, k] = tk[k]
                 n_lanes = b
                 n = chosen_sets_csr(fire_ptr, fire_cells, fire_choice, inst_ptr[:b + 1], inst_cell)
-                state, columns, lane_active = accT[:, lo:lo + b], e, mask[:, :b]
+                state, lane_active = accT[:, lo:lo + b], mask[:, :b]
             else:
+                if in_acc:
+                    _load_rows(accT, lo, own)
+                    in_acc = False
+                for q in range(n_act):
+                    k = lanes[q] - lo
+                    for i in range(n_cells):
+                        work[i, q] = own[k, i]
                 n_lanes = n_act
                 n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], inst_ptr[:n_act + 1], inst_cell)
-                state, columns, lane_active = accT[:, :], lanes[:n_act], active[:, :n_act]
+                state, lane_active = work[:, :n_act], active[:, :n_act]
             # busbice.tick_lanes' call of the lane kernel, through its address
             call_none_at(calls[3],
-                     (0, n_lane_blocks(n_lanes), state, columns, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
+                     (0, n_lane_blocks(n_lanes), state, e, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
                      out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells, lane_active, z1, e,
                      inst_ptr[:n_lanes + 1], inst_cell[:n], z1, e, ev, e, ev, headroom, e, e3, e3b,
                      motor[:, :n_lanes], overflow))
+            if not in_place:
+                for q in range(n_act):
+                    k = lanes[q] - lo
+                    for i in range(n_cells):
+                        own[k, i] = work[i, q]
             f = _first_fault(overflow, n_lane_blocks(n_lanes))
             if f >= 0:
                 fault[0], fault[1] = p, overflow[f, 1]
                 fault[2] = lo + overflow[f, 2] if in_place else lanes[overflow[f, 2]]
+                if not in_acc:
+                    _store_rows(own, accT, lo)
                 return p
             if in_place:
                 for k in range(b):
@@ -274,6 +331,8 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             oho[row, col] = heading_odom[k]
             for j in range(n_obs):
                 oobs[row, col, j] = observed[k, j]
+    if not in_acc:
+        _store_rows(own, accT, lo)
     return n_periods
 
 
