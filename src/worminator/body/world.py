@@ -71,7 +71,9 @@ class World:
     start). ``ramp_tolerance_m``: position error allowed per sub-step of a velocity ramp
     (1e-5 m; larger is faster, see :mod:`worminator.body.kinematics`). ``contact``: the
     contact model, ``stop`` (default) or ``slide`` (scrape along the wall with Coulomb
-    friction ``wall_friction``; :data:`worminator.body.kinematics.CONTACTS`).
+    friction ``wall_friction``; :data:`worminator.body.kinematics.CONTACTS`). ``streams``:
+    (n_robots, 4) uint64, each robot's random stream to start from instead of ``seed``'s
+    (spawning a seed's streams costs ~80 us a robot; learning gives each robot its start's).
 
     State (read them, do not rebind them): ``x_m``, ``y_m``, ``heading_rad`` in [-pi, pi),
     ``v_mps``, ``omega_radps`` (actual body velocity), ``contact`` (a wall stopped the robot
@@ -100,6 +102,7 @@ class World:
         ramp_tolerance_m: float = RAMP_TOLERANCE_M,
         contact: str = "stop",
         wall_friction: float = WALL_FRICTION,
+        streams=None,
     ) -> None:
         if isinstance(n_robots, bool) or not isinstance(n_robots, int | np.integer) or n_robots < 1:
             raise ConfigError(f"n_robots must be a positive integer, got {n_robots!r}")
@@ -162,12 +165,13 @@ class World:
         self._busy = np.zeros(n, np.bool_)
         self._busy_view = self._busy.view()
         self._busy_view.flags.writeable = False
-        self.reset(x_m, y_m, heading_rad)
+        self.reset(x_m, y_m, heading_rad, streams=streams)
 
     # -- state ----------------------------------------------------------------------------
-    def reset(self, x_m=None, y_m=None, heading_rad=None, seed=None) -> None:
+    def reset(self, x_m=None, y_m=None, heading_rad=None, seed=None, streams=None) -> None:
         """Place the robots (default: the arena's start pose), stop them, clear programs and
-        restart the random streams (from ``seed``, or the seed given at construction)."""
+        restart the random streams (from ``streams`` (n_robots, 4) uint64 when given, else
+        from ``seed``, or the seed given at construction)."""
         x0, y0 = self.arena.start_m
         self.set_pose(x0 if x_m is None else x_m, y0 if y_m is None else y_m,
                       self.arena.start_heading_rad if heading_rad is None else heading_rad)
@@ -183,7 +187,13 @@ class World:
         self._busy[:] = False
         if seed is not None:
             self.seed = seed
-        self.streams = make_streams(self.seed, n)
+        if streams is None:
+            self.streams = make_streams(self.seed, n)
+        else:
+            rows = np.asarray(streams)
+            if rows.shape != (n, 4) or rows.dtype != np.uint64:
+                raise ConfigError(f"streams must be ({n}, 4) uint64, got {rows.shape} {rows.dtype}")
+            self.streams = np.array(rows, np.uint64, order="C")
         self.time_s = 0.0
 
     def set_pose(self, x_m, y_m, heading_rad, mask=None) -> None:

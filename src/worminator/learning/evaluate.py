@@ -184,6 +184,8 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
                 raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: start #{s + 1} at "
                                   f"({starts[s].x_m:g}, {starts[s].y_m:g}) m is outside world {arena.name!r} "
                                   f"(walls span x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m)")
+    per_seed = {seed: make_streams(seed, 1)[0] for seed in {st.seed for st in starts}}
+    start_streams = np.stack([per_seed[st.seed] for st in starts])  # (S, 4): start s's stream
     # rows: slice-major, then grouped by food position (one World each), then candidate-major
     row_c, row_s, worlds, spans, slices = [], [], [], [], []
     lo = 0
@@ -194,14 +196,14 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
             cc, sidx = cc.ravel(), sidx.ravel()
             n = cc.size
             try:
+                # each robot's noise is its start's own stream (the one `worminator run --seed`
+                # gives robot 0), handed to the World (spawning its seed's n would be wasted)
                 w = World(n, arena=arenas[food], **body, contact=task.contact,
                           x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
-                          heading_rad=np.array([starts[s].heading_rad for s in sidx]))
+                          heading_rad=np.array([starts[s].heading_rad for s in sidx]),
+                          streams=start_streams[sidx])
             except ConfigError as exc:
                 raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: {exc}") from None
-            # each robot's noise is its start's own stream (the one `worminator run --seed` gives robot 0)
-            per_seed = {seed: make_streams(seed, 1)[0] for seed in {starts[s].seed for s in ss}}
-            w.streams[:] = np.stack([per_seed[starts[s].seed] for s in sidx])
             worlds.append(w)
             spans.append((lo, lo + n))
             row_c.append(cc)

@@ -1,0 +1,35 @@
+"""The rollout's set-up: each World is given its robots' start streams (World(streams=...)),
+so none spawns its seed's streams only to have them overwritten."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from worminator.body.streams import make_streams
+from worminator.body.world import World
+from worminator.errors import ConfigError
+
+
+def test_world_starts_from_the_streams_it_is_given():
+    rows = np.stack([make_streams(s, 1)[0] for s in (3, 9, 3)])
+    given = World(3, streams=rows)
+    np.testing.assert_array_equal(given.streams, rows)
+    assert given.streams is not rows  # its own copy: the robots' draws do not write the caller's
+    # the same as overwriting the seed's streams afterwards (what rollout did), draw for draw
+    later = World(3)
+    later.streams[:] = rows
+    for w in (given, later):
+        w.act(np.full(3, 2.0), np.full(3, 1.0), dt_s=0.2)
+    np.testing.assert_array_equal(given.x_m, later.x_m)
+    np.testing.assert_array_equal(given.streams, later.streams)
+    given.reset(streams=rows)
+    np.testing.assert_array_equal(given.streams, rows)
+    given.reset()  # without streams: the seed's again
+    np.testing.assert_array_equal(given.streams, make_streams(0, 3))
+
+
+@pytest.mark.parametrize("bad", [np.zeros((2, 4), np.uint64), np.zeros((3, 4), np.int64), np.zeros((3, 2), np.uint64)])
+def test_wrong_streams_are_named(bad):
+    with pytest.raises(ConfigError, match=r"streams must be \(3, 4\) uint64"):
+        World(3, streams=bad)
