@@ -290,7 +290,9 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
     :func:`~worminator.learning.episode_kernel.run_episode` (one, unless the brain's state
     must widen on the way). Returns its records, as :func:`_step_episode` records them:
     xs, ys (n_ticks + 1, b) float64, contact, touch, backward (n_ticks, b) bool, C-contiguous."""
+    from worminator.body.world import act_kernel
     from worminator.kernel_calls import address_of
+    from worminator.learning.act_kernel import act_body
     from worminator.learning.brains import tick_lanes
     from worminator.learning.episode_kernel import run_episode
 
@@ -310,7 +312,10 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
     touch_outcome = 0 if smap.n_rules else -2
     busbice_motor = world.motor.kind == KIND_BUSBICE
     sense = address_of(world.sense_entry, (ticked, scratch[0], *sense_state))
-    act = address_of(world.act_entry, (left, right, ticked, no_pause, True, float(dt_s), *act_state))
+    # the body's own act kernel less its wheel odometry, which no measure reads (a motor
+    # law's composed kernel is kept as it is)
+    act_entry = act_body if world.act_entry is act_kernel else world.act_entry
+    act = address_of(act_entry, (left, right, ticked, no_pause, True, float(dt_s), *act_state))
     t = 0
     while t < n_ticks:
         n = brain.reserve(n_ticks - t)
