@@ -607,6 +607,45 @@ def _run_busbice_lanes_range(
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
+def _stable_by(keys, idx, out, count):
+    """out = idx stably sorted by keys[idx] (a counting sort; keys in 0..count.size-2,
+    count (K+1,) scratch)."""
+    count[:] = 0
+    for r in range(idx.shape[0]):
+        count[keys[idx[r]] + 1] += 1
+    for k in range(1, count.shape[0]):
+        count[k] += count[k - 1]
+    for r in range(idx.shape[0]):
+        c = idx[r]
+        out[count[keys[c]]] = c
+        count[keys[c]] += 1
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def update_order(in_ptr, in_split):
+    """The order the lane kernel updates cells in: by (later, earlier) in-degree, stably
+    (cell index breaking ties), so (N,) int64.
+
+    Not by index: the update reads only fmask and stim, fixed within the tick, so the order
+    cannot change a result, and runs of equal trip counts let the branch predictor learn
+    the two pull loops' exits (mispredicted at nearly every cell in index order). Two
+    counting-sort passes (earlier, then later in-degree: O(N + in-degree)) rather than an
+    argsort: this runs once per call, and the closed loop calls once per period per thread."""
+    n = in_split.shape[0]
+    late = in_ptr[1:] - in_split
+    early = in_split - in_ptr[:-1]
+    widest = 0
+    for i in range(n):
+        widest = max(widest, late[i], early[i])
+    count = np.empty(widest + 2, dtype=np.int64)
+    by_early = np.empty(n, dtype=np.int64)
+    _stable_by(early, np.arange(n), by_early, count)
+    order = np.empty(n, dtype=np.int64)
+    _stable_by(late, by_early, order, count)
+    return order
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
 def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w,
                   synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
                   inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
@@ -622,27 +661,25 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
         thr[i] = max(x, -top)
     room = max(min(headroom, top), 0)
     # Scratch allocated once per call, not per block: a one-tick call (the closed loop)
-    # would otherwise spend more on allocating and zeroing than on the tick. Every tick
-    # leaves stim, electrode and marked as it found them (zero).
-    fired = np.zeros(n_cells, dtype=np.int64)  # lane bits
-    fmask = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)  # the same lanes, all-ones elements (see _pull)
-    # Cells update in order of their (later, earlier) in-degrees rather than by index: the
-    # update reads only fmask and stim, fixed within the tick, so the order cannot change a
-    # result, and runs of equal trip counts let the branch predictor learn the two pull
-    # loops' exits (mispredicted at nearly every cell in index order).
-    n_late = in_ptr[1:] - in_split
-    order = np.argsort(n_late * (in_ptr.shape[0] + 1) + (in_split - in_ptr[:-1]), kind="mergesort")
+    # would otherwise spend more on allocating and zeroing than on the tick. The closed
+    # loop pays this set-up once per period per thread, so only what is read before it is
+    # written is zeroed: every tick leaves stim, electrode and marked as it found them
+    # (zero); fired and fmask are written for every cell by the threshold pass before the
+    # pull reads them, totals by _lanes_sum, padded and cols by the block copy.
+    fired = np.empty(n_cells, dtype=np.int64)  # lane bits
+    fmask = np.empty((n_cells, LANE_BLOCK), dtype=in_w.dtype)  # the same lanes, all-ones elements (see _pull)
+    order = update_order(in_ptr, in_split)
     electrode = np.zeros(n_cells, dtype=np.int64)  # lane bits of electrode-fired cells
     stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
-    totals = np.zeros((2, LANE_BLOCK), dtype=np.int64)
+    totals = np.empty((2, LANE_BLOCK), dtype=np.int64)
     marked = np.zeros(n_cells, dtype=np.bool_)
     union = np.empty(n_cells, dtype=np.int64)
     # One tick runs on the state in place (rows of the view are strided); several ticks run
     # on a contiguous copy of the block, which stays in cache from tick to tick (the
     # strided rows, 8 B x n_inst apart, would collide in the cache's sets).
     in_place = active.shape[0] == 1 and not mapped
-    padded = np.zeros((n_cells if n_inst % LANE_BLOCK or not in_place else 0, LANE_BLOCK), dtype=accT.dtype)
-    cols = np.zeros(LANE_BLOCK, dtype=np.int64)
+    padded = np.empty((n_cells if n_inst % LANE_BLOCK or not in_place else 0, LANE_BLOCK), dtype=accT.dtype)
+    cols = np.empty(LANE_BLOCK, dtype=np.int64)
     for blk in range(blk_lo, blk_hi):
         b0 = blk * LANE_BLOCK
         n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
