@@ -27,6 +27,7 @@ from worminator.engine.kernels import (
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
+from worminator.models.base import PeriodCall
 from worminator.models.busbice import (
     LANE_BLOCK,
     BusbiceModel,
@@ -348,6 +349,42 @@ class Simulation:
     def has_busbice_plan(self) -> bool:
         """Whether :meth:`busbice_plan` gives a plan (cheap)."""
         return bool(self._fused_busbice and not self.stimuli and self.lane_kernel)
+
+    def period_call(self, lo: int, hi: int, max_ticks: int) -> PeriodCall | None:
+        """The fused kernel that :meth:`step` runs, as a compiled closed loop calls it for
+        instances lo..hi-1 (:class:`~worminator.models.base.PeriodCall`: the model's
+        :meth:`~worminator.models.base.NeuronModel.period_call`; lif's kernels here, which
+        this module already picks by name), or None where step() takes another path
+        (busbice: :meth:`busbice_plan`; a mixed network; declared stimuli). Its views are
+        valid until the next reset or set_network."""
+        if self.stimuli:
+            return None
+        path = self._fast_path(1, [], [])
+        if path not in ("lif", "composed"):
+            return None
+        pop, st = self.network.populations[0], self._state[0]
+        rows = {name: a[lo:hi] for name, a in st.items() if isinstance(a, np.ndarray)}
+        counts = np.zeros((hi - lo, pop.cells.size), np.int64)
+        if path == "composed":
+            return pop.model.period_call(pop.params, rows, self.network, self._left, self._right, counts, max_ticks)
+        from worminator.models.lif import _run_lif_range
+        from worminator.models.lif_lanes import _run_lif_lanes_range
+
+        # the kernel step() runs for this batch (run_lif / run_lif_lanes), over the slice's
+        # instances (both range kernels take instances b_lo..b_hi-1 of the views)
+        lanes = self.n_instances >= LANE_KERNEL_MIN_BATCH and self.lane_kernel
+        kernel = _run_lif_lanes_range if lanes else _run_lif_range
+        p = pop.params
+        head = (0, hi - lo, rows["v"], rows["i_ext"], rows["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
+                p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
+                self.network.indptr, self.network.post, self.network.weight)
+        middle = (np.zeros(0, np.int64), empty3(np.float64), empty3(np.bool_), counts, self._left, self._right)
+        return PeriodCall(kernel, head, middle)
+
+    @property
+    def has_period_call(self) -> bool:
+        """Whether :meth:`period_call` gives a call (cheap)."""
+        return self.period_call(0, min(1, self.n_instances), 1) is not None
 
     def raise_overflow(self, overflow, tick_offset: int = 0) -> None:
         """SimulationError for the first detected overflow in ``overflow`` (rows of tick,

@@ -34,7 +34,7 @@ from worminator.connectome.types import Connectome
 from worminator.engine import Network, Simulation, compile_network
 from worminator.errors import ConfigError
 from worminator.kernel_calls import address_of
-from worminator.loop import fused
+from worminator.loop import contract_periods, fused
 from worminator.loop.analogue import AnalogueInputs
 from worminator.loop.config import LoopConfig
 from worminator.loop.trajectory import ACTION_CODE, Trajectories
@@ -310,22 +310,26 @@ class ClosedLoop:
         # and moves the kinematic World only: MuJoCo runs outside numba, so a mujoco loop
         # always takes step(); its brain kernels fire electrode sets, so a sensor map with
         # inject / clamp bindings takes step() too -- this is the one place the choice is made)
-        compiled = (self.compiled_run and states is None and not self.want_fired and self.sim.has_busbice_plan
-                    and self.brain_steps_per_period == 1 and self.config.physics == "kinematic"
+        # (and a brain whose model offers its fused kernel to compiled callers,
+        # Simulation.period_call, runs its steps per period in loop.contract_periods)
+        busbice = self.sim.has_busbice_plan and self.brain_steps_per_period == 1
+        compiled = (self.compiled_run and states is None and not self.want_fired
+                    and (busbice or self.sim.has_period_call) and self.config.physics == "kinematic"
                     and not self._analogue)
         if progress and self.compiled_run and self._analogue:
             print(f"sensor map {self.world.sensor_map.name!r} has inject/clamp bindings: the run takes the "
                   "step-by-step loop (the compiled one fires electrode sets only)", file=sys.stderr, flush=True)
         sense = self.world.sense_entry
         if progress and n_ticks and kernel_cache.is_cold(
-                [fused.run_periods] if compiled and sense is sense_kernel and self.world.act_entry is act_kernel
+                [fused.run_periods if busbice else contract_periods.run_contract_periods]
+                if compiled and sense is sense_kernel and self.world.act_entry is act_kernel
                 else [self.world.act_entry, sense]):
             # numba compiles on first use (a minute or more): say so rather than sit silent at 0
             print("compiling kernels once (cached for later runs)...", file=sys.stderr, flush=True)
         while t < n_ticks:
             if compiled and self._pending is None:
                 n = min(CHUNK_PERIODS, n_ticks - t)
-                self._run_compiled(traj, t, n)
+                (self._run_compiled if busbice else self._run_compiled_contract)(traj, t, n)
             else:
                 n = 1
                 self.step()
@@ -374,8 +378,8 @@ class ClosedLoop:
         robots split over threads (:mod:`worminator.loop.fused`; same result as n step()s)."""
         plan = self.sim.busbice_plan()
         B = self.n_robots
-        k = max(1, min(numba.get_num_threads(), B // MIN_ROBOTS_PER_THREAD))
-        bounds = [(c * B // k, (c + 1) * B // k) for c in range(k)]
+        bounds = self._slices()
+        k = len(bounds)
         key = (B, k, id(self._fire_sets))
         if getattr(self, "_fused_key", None) != key:
             max_set = int(np.diff(self._fire_sets[0]).max(initial=0))
@@ -405,6 +409,51 @@ class ClosedLoop:
             fault = self._fused_faults[c]
             overflow = np.array([[0, fault[1], fault[2]]], np.int64)
             self.sim.raise_overflow(overflow, tick_offset=int(fault[0]))
+        self._after_compiled(traj, t0, n)
+
+    def _slices(self) -> list[tuple[int, int]]:
+        """The compiled run's robot slices, one per thread (at least MIN_ROBOTS_PER_THREAD each)."""
+        B = self.n_robots
+        k = max(1, min(numba.get_num_threads(), B // MIN_ROBOTS_PER_THREAD))
+        return [(c * B // k, (c + 1) * B // k) for c in range(k)]
+
+    def _run_compiled_contract(self, traj: Trajectories, t0: int, n: int) -> None:
+        """Rows t0..t0+n-1 of ``traj``: n periods of every robot in compiled code for a
+        brain whose model offers its fused kernel (:meth:`Simulation.period_call`), the
+        robots split over threads (:mod:`worminator.loop.contract_periods`; same result as
+        n step()s)."""
+        steps = self.brain_steps_per_period
+        chunk = max(contract_periods.tick_chunks(steps)[0], 1)
+        bounds = self._slices()
+        key = (self.n_robots, len(bounds), id(self._fire_sets), steps)
+        if getattr(self, "_contract_key", None) != key:
+            max_set = int(np.diff(self._fire_sets[0]).max(initial=0))
+            self._contract_scratch = [contract_periods.make_scratch(hi - lo, steps, max_set, self.world.beam_buffer_size)
+                                      for lo, hi in bounds]
+            self._contract_key = key
+        w = self.world
+        out = tuple(getattr(traj, c) for c in fused.OUT_COLUMNS)
+        ptr, cells = self._fire_sets
+        periods = contract_periods.contract_periods_for(w.sense_entry, w.act_entry)
+        # the brain's views are taken each chunk: a reset or set_network makes new state arrays
+        args = [(n, t0, lo, self._substeps, self.physics_dt_s, steps, self.sim.period_call(lo, hi, chunk),
+                 w.sense_state(lo, hi), w.act_state(lo, hi), ptr, cells, self._touch[lo:hi], out,
+                 self._contract_scratch[c], (w.fire_choice[lo:hi], self._touch_outcome, w.observed[lo:hi],
+                                             traj.observed))
+                for c, (lo, hi) in enumerate(bounds)]
+        if len(args) == 1:
+            periods(*args[0])
+        else:
+            pool = thread_pool()
+            futures = [pool.submit(periods, *a) for a in args[1:]]
+            periods(*args[0])
+            for f in futures:
+                f.result()
+        self._after_compiled(traj, t0, n)
+
+    def _after_compiled(self, traj: Trajectories, t0: int, n: int) -> None:
+        """The loop's and the brain's counters after n compiled periods, as n step()s leave them."""
+        w = self.world
         last = t0 + n - 1
         traj.t_s[t0:t0 + n] = (self.n_ticks + 1 + np.arange(n)) * self.brain_dt_s
         self.ticked = traj.ticked[last].copy()
@@ -412,7 +461,7 @@ class ClosedLoop:
         self.motor_left = traj.motor_left[last].copy()
         self.motor_right = traj.motor_right[last].copy()
         self.n_ticks += n
-        self.sim.tick += n
+        self.sim.tick += n * self.brain_steps_per_period
         for _ in range(n * self._substeps):  # one addition per act(), as step() adds: the same float
             w.time_s += self.physics_dt_s
 

@@ -26,11 +26,32 @@ its fused kernel are composed from the spec (:mod:`worminator.engine.composer`).
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from worminator.errors import ConfigError
+
+
+class PeriodCall(NamedTuple):
+    """A brain's compiled multi-tick kernel as a compiled period loop calls it
+    (:mod:`worminator.loop.contract_periods`), for one slice of b instances::
+
+        kernel(*head, shared_ptr, shared_cell, inst_ptr, inst_cell, *middle, motor, active)
+
+    advances the slice's state (views in ``head``) in place by T = len(shared_ptr) - 1
+    ticks: electrode fire events as the fused kernels take them (shared per tick; per
+    (tick, slice instance) CSR, or a length-1 ``inst_ptr``: none), ``motor`` (T, b, 2)
+    float64 the motor readout per tick (0 for an idle instance), ``active`` (T, b) bool the
+    instances that tick. ``kernel`` returns None and releases the GIL. Splitting a run of
+    ticks over several calls must give the same numbers as one call (all state between
+    ticks lives in ``head``'s arrays), and ``middle``'s per-tick arrays (injections,
+    clamps) must hold at least as many ticks as any call asks."""
+
+    kernel: Any
+    head: tuple
+    middle: tuple
+
 
 _REGISTRY: dict[str, NeuronModel] = {}
 #: models known by name whose module is imported on first use: name -> module (importing it
@@ -118,6 +139,20 @@ class NeuronModel(ABC):
         (:class:`worminator.engine.composer.ComposedKernels`). busbice and lif keep their
         hand-tuned kernels, which the engine picks by their own conditions
         (:meth:`worminator.engine.simulation.Simulation._fast_path`).
+        """
+        return None
+
+    def period_call(self, params: dict[str, np.ndarray], rows: dict[str, np.ndarray], network, left: np.ndarray,
+                    right: np.ndarray, spike_count: np.ndarray, max_ticks: int) -> PeriodCall | None:
+        """The model's fused kernel as the compiled closed loop calls it, or None (the loop
+        then steps it from Python, :meth:`worminator.loop.runner.ClosedLoop.step`).
+
+        rows: the state arrays of a slice of instances (row views, (b, n_pop)), updated in
+        place; network: the Network (its CSR ``indptr``, ``post``, ``weight``); left, right:
+        the motor readout cells; spike_count: (b, n_pop) int64 the kernel may add to;
+        max_ticks: the most ticks one call will run. Called only for a network that is
+        entirely this model with no declared stimuli (where :meth:`Simulation.step` runs the
+        same fused kernel), so the period loop gives step()'s numbers bit for bit.
         """
         return None
 

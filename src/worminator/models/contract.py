@@ -55,7 +55,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from worminator.errors import ConfigError
-from worminator.models.base import NeuronModel, per_cell, register_model
+from worminator.models.base import NeuronModel, PeriodCall, per_cell, register_model
 
 
 @dataclass(frozen=True)
@@ -387,6 +387,18 @@ class ContractModel(NeuronModel):
 
     def fused_kernel(self):
         return self.kernels
+
+    def period_call(self, params, rows, network, left, right, spike_count, max_ticks):
+        """The composed ``run_range`` over the slice's rows (instances 0..b-1 of the views),
+        without injections, clamps or recordings (:class:`~worminator.models.base.PeriodCall`)."""
+        k = self.kernels
+        n = rows["refractory_left"].shape[0]
+        ticks = np.zeros(max_ticks + 1, np.int64)  # no injections or clamps at any tick
+        cells, values = np.zeros(0, np.int64), np.zeros(0)
+        head = (0, n, *k.state_args(rows), *k.param_args(params), network.indptr, network.post, network.weight)
+        middle = (ticks, cells, values, ticks, cells, values, cells, np.zeros((0, 0, 0)),
+                  np.zeros((0, 0, 0), np.bool_), spike_count, left, right)
+        return PeriodCall(k.run_range, head, middle)
 
     # -- parameters and state --------------------------------------------------------------
     def params(self, cells, overrides=None):
