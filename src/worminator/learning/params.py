@@ -171,8 +171,13 @@ class ParameterSpace:
         w = connectome.weight
         scaled = w[None, :] * self.edge_gains(connectome, X)
         if _integral(w):
-            mag = np.maximum(1.0, np.floor(np.abs(scaled) + 0.5))
-            scaled = np.where(w[None, :] == 0, 0.0, np.sign(w)[None, :] * mag)
+            # in place (a generation's (C, E) passes are a tenth of its set-up): |w g| + 0.5,
+            # floored, at least 1, with w's sign; sign(0) = 0 keeps a zero weight zero
+            np.abs(scaled, out=scaled)
+            scaled += 0.5
+            np.floor(scaled, out=scaled)
+            np.maximum(scaled, 1.0, out=scaled)
+            scaled *= np.sign(w)[None, :]
         return scaled
 
     def apply(self, connectome: Connectome, x: np.ndarray, *, name: str | None = None) -> Connectome:
