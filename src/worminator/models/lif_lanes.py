@@ -44,6 +44,8 @@ LIF_LANES = 64
 
 _I32 = ir.IntType(32)
 _I64 = ir.IntType(64)
+#: a padding lane's refractory count: it counts down one a tick, so it never reaches 0
+_HELD = np.int64(1) << 62
 
 
 @nb.njit(cache=True, inline="always")
@@ -99,6 +101,33 @@ def _chunk_ptr(builder, row, c, vty):
     return builder.gep(builder.bitcast(row, vty.as_pointer()), [ir.Constant(_I64, c)])
 
 
+def _integrate_chunk(builder, rp, vp, vinf, decay, thr, on):
+    """One CHUNK of the integrate and threshold step: refractory r (<4 x i64>* ``rp``) counts
+    down and holds v (<4 x double>* ``vp``) where r > 0; elsewhere v = vinf + (v - vinf) *
+    decay, fired where v > thr. ``on``: <4 x i64> of -1 (lane ticks) / 0 (lane held), or None
+    for all lanes. Returns the fired lanes as i64 bits 0..3.
+
+    Masks are kept as <4 x i64> of -1 / 0 and passed through :func:`_opaque` where they meet
+    a blend or the bit extraction: as <4 x i1> LLVM narrowed them to 32-bit lanes and back
+    (vpackssdw, vpslld, vpmovsxdq, vshufps; ~30 instructions a chunk instead of ~15)."""
+    rv = rp.type.pointee
+    zero = ir.Constant(rv, [0] * CHUNK)
+    r = _vload(builder, rp)
+    busy = builder.sext(builder.icmp_signed(">", r, zero), rv)  # -1 where refractory
+    if on is None:
+        step, act = busy, builder.not_(busy)
+    else:
+        step, act = builder.and_(busy, on), builder.and_(builder.not_(busy), on)
+    _vstore(builder, builder.add(r, step), rp)  # r - 1 where refractory and ticking
+    act = _opaque(builder, act)
+    old = _vload(builder, vp)
+    x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), decay))
+    _vstore(builder, builder.select(builder.icmp_signed("<", act, zero), x, _opaque(builder, old)), vp)
+    fire = builder.and_(act, builder.sext(builder.fcmp_ordered(">", x, thr), rv))
+    nib = builder.bitcast(builder.icmp_signed("<", _opaque(builder, fire), zero), ir.IntType(CHUNK))
+    return builder.zext(nib, _I64)
+
+
 @intrinsic
 def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes, n_groups):
     """Row i in the lanes of ``lanes`` (the others hold v and refractory, and do not fire):
@@ -126,28 +155,30 @@ def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, 
             vinf_splat = _splat(builder, context.cast(builder, args[3], sig.args[3], sig.args[0].dtype), fv)
         decay = _splat(builder, args[5], fv)
         thr = _splat(builder, args[6], fv)
-        zero = ir.Constant(rv, [0] * CHUNK)
-        one = ir.Constant(rv, [1] * CHUNK)
         bits_slot = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
-        for g in range(LIF_LANES // GROUP_LANES):
-            # a runtime guard per group of chunks; the code inside stays unrolled
-            with builder.if_then(builder.icmp_signed(">", args[8], ir.Constant(_I64, g))):
-                for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
-                    on = _chunk_bits(builder, args[7], c)
-                    rp = _chunk_ptr(builder, rrow, c, rv)
-                    r = _vload(builder, rp)
-                    busy = builder.icmp_signed(">", r, zero)
-                    _vstore(builder, builder.select(builder.and_(busy, on), builder.sub(r, one), r), rp)
-                    hold = builder.or_(busy, builder.not_(on))
-                    vp = _chunk_ptr(builder, vrow, c, fv)
-                    old = _vload(builder, vp)
-                    vinf = vinf_splat if vinf_splat is not None else _vload(builder, _chunk_ptr(builder, virow, c, fv))
-                    x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), decay))
-                    _vstore(builder, builder.select(hold, _opaque(builder, old), x), vp)
-                    fire = builder.and_(builder.not_(hold), builder.fcmp_ordered(">", x, thr))
-                    nib = builder.zext(builder.bitcast(fire, ir.IntType(CHUNK)), _I64)
-                    builder.store(builder.or_(builder.load(bits_slot), builder.shl(nib, ir.Constant(_I64, CHUNK * c))),
-                                  bits_slot)
+        lanes = args[7]
+        all_on = builder.icmp_signed("==", lanes, ir.Constant(_I64, -1))
+        with builder.if_else(all_on) as (then, otherwise):
+            # every lane ticks (no ``active`` schedule; padding lanes are held by their
+            # refractory count instead): no lane mask to form per chunk
+            for on_path in (then, otherwise):
+                with on_path:
+                    lanes_splat = None if on_path is then else _splat(builder, lanes, rv)
+                    for g in range(LIF_LANES // GROUP_LANES):
+                        # a runtime guard per group of chunks; the code inside stays unrolled
+                        with builder.if_then(builder.icmp_signed(">", args[8], ir.Constant(_I64, g))):
+                            for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
+                                on = None
+                                if lanes_splat is not None:
+                                    on = builder.sext(_chunk_sign_mask(builder, lanes_splat, c), rv)
+                                vinf = vinf_splat
+                                if vinf is None:
+                                    vinf = _vload(builder, _chunk_ptr(builder, virow, c, fv))
+                                nib = _integrate_chunk(builder, _chunk_ptr(builder, rrow, c, rv),
+                                                       _chunk_ptr(builder, vrow, c, fv), vinf, decay, thr, on)
+                                bits = builder.or_(builder.load(bits_slot),
+                                                   builder.shl(nib, ir.Constant(_I64, CHUNK * c)))
+                                builder.store(bits, bits_slot)
         builder.store(builder.load(bits_slot), builder.gep(f_a.data, [i]))
         return context.get_dummy_value()
 
@@ -233,16 +264,8 @@ def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
         vecs = [ir.VectorType(context.get_data_type(sig.args[k].dtype), CHUNK) for k in range(5)]
         ptrs = [builder.bitcast(builder.gep(a.data, [args[5]]), vt.as_pointer()) for a, vt in zip(arrays, vecs,
                                                                                                    strict=True)]
-        rv = vecs[1]
-        r = _vload(builder, ptrs[1])
-        busy = builder.icmp_signed(">", r, ir.Constant(rv, [0] * CHUNK))
-        _vstore(builder, builder.select(busy, builder.sub(r, ir.Constant(rv, [1] * CHUNK)), r), ptrs[1])
-        old = _vload(builder, ptrs[0])
-        vinf = _vload(builder, ptrs[2])
-        x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), _vload(builder, ptrs[3])))
-        _vstore(builder, builder.select(busy, _opaque(builder, old), x), ptrs[0])
-        fire = builder.and_(builder.not_(busy), builder.fcmp_ordered(">", x, _vload(builder, ptrs[4])))
-        return builder.zext(builder.bitcast(fire, ir.IntType(CHUNK)), _I64)
+        return _integrate_chunk(builder, ptrs[1], ptrs[0], _vload(builder, ptrs[2]), _vload(builder, ptrs[3]),
+                                _vload(builder, ptrs[4]), None)
 
     return sig, codegen
 
@@ -290,7 +313,7 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
     total_r = np.zeros(LIF_LANES, dtype=np.int64)
     for b0 in range(inst_lo, inst_hi, LIF_LANES):
         n_lanes = min(inst_hi, b0 + LIF_LANES) - b0
-        lanes = np.int64(-1) if n_lanes == 64 else (np.int64(1) << n_lanes) - 1
+        lanes = np.int64(-1)  # padding lanes are held by their refractory count
         n_groups = (n_lanes + GROUP_LANES - 1) // GROUP_LANES
         # the block's state, transposed to cells x lanes (read along the (B, N) rows);
         # padding lanes: zeros, never active. For one-tick calls (a closed loop) this copy
@@ -306,7 +329,7 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
             else:
                 for i in range(n_cells):
                     vb[i, l] = 0.0
-                    refr[i, l] = 0
+                    refr[i, l] = _HELD  # refractory for good: never integrates or fires
                     v_inf[i, l] = 0.0
                     count[i, l] = 0
         for t in range(n_ticks):
