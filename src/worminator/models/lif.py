@@ -27,7 +27,7 @@ from numba.cpython.unsafe.numbers import trailing_zeros
 from worminator.errors import ConfigError
 from worminator.models.base import NeuronModel, per_cell, register_model
 from worminator.models.electrode_sets import electrode_set
-from worminator.models.lif_lanes import CHUNK, lif_integrate_cells
+from worminator.models.lif_lanes import CHUNK, lif_integrate_cells, scatter_add
 
 
 class LIFParams:
@@ -205,13 +205,11 @@ def _run_lif_range(
             # 3. fired cells deliver, then electrode-fired ones (a set: a cell named twice counts once)
             for k in range(n_fired):
                 j = fired_list[k]
-                for e in range(indptr[j], indptr[j + 1]):
-                    vb[post[e]] += amount[e]
+                scatter_add(vb, post, amount, indptr[j], indptr[j + 1])
             n_stim = electrode_set(t, b, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, stim_mark, stim_list)
             for k in range(n_stim):
                 s = stim_list[k]
-                for e in range(indptr[s], indptr[s + 1]):
-                    vb[post[e]] += amount[e]
+                scatter_add(vb, post, amount, indptr[s], indptr[s + 1])
             # 4. reset, refractory period, counts and readout
             n_left = 0
             n_right = 0

@@ -270,6 +270,25 @@ def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
     return sig, codegen
 
 
+@intrinsic
+def scatter_add(typingctx, v, post, amount, lo, hi):
+    """v[post[k]] += amount[k] for k in lo..hi-1, in order (1D contiguous arrays; post holds
+    valid, non-negative indices). The row kernel's delivery: numba's ``v[post[e]] +=
+    amount[e]`` spends ~10 of its ~14 instructions an event on negative-index wraparound for
+    the three signed indices."""
+    sig = types.void(v, post, amount, lo, hi)
+
+    def codegen(context, builder, sig, args):
+        v_a, p_a, a_a = (context.make_array(sig.args[k])(context, builder, args[k]) for k in range(3))
+        with cgutils.for_range(builder, builder.sub(args[4], args[3])) as loop:
+            k = builder.add(args[3], loop.index)
+            ptr = builder.gep(v_a.data, [builder.load(builder.gep(p_a.data, [k]))])
+            builder.store(builder.fadd(builder.load(ptr), builder.load(builder.gep(a_a.data, [k]))), ptr)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
