@@ -42,6 +42,8 @@ from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.core import types
+from numba.extending import intrinsic
 
 from worminator.kernel_codegen import import_source, kernel_dir
 from worminator.models.contract import ModelSpec
@@ -129,6 +131,28 @@ class ComposedKernels:
             f.result()
 
 
+@intrinsic
+def select(typingctx, cond, if_true, if_false):
+    """``if_true if cond else if_false`` as one LLVM ``select`` (both sides evaluated).
+
+    Python's conditional expression compiles to branches; in a loop LLVM if-converts them
+    into masked loads and stores (vmaskmovpd: microcoded, slow on AMD Zen) or keeps them
+    scalar. A select of two computed values is a blend, and the loop's loads unconditional."""
+    if not isinstance(cond, types.Boolean):
+        return None
+    ty = typingctx.unify_types(if_true, if_false)
+    if ty is None:
+        return None
+    sig = ty(cond, if_true, if_false)
+
+    def codegen(context, builder, sig, args):
+        a = context.cast(builder, args[1], sig.args[1], sig.return_type)
+        b = context.cast(builder, args[2], sig.args[2], sig.return_type)
+        return builder.select(args[0], a, b)
+
+    return sig, codegen
+
+
 # -- code generation ------------------------------------------------------------------------
 def _names(spec: ModelSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
     state = tuple(s.name for s in spec.all_state) + ("refractory_left",)
@@ -145,33 +169,53 @@ def _names(spec: ModelSpec) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return state, params
 
 
-def _couple(spec: ModelSpec) -> str:
+def _in_state(name: str, cell: str) -> str:
+    """The general path's access to a cell's own state: the (B, N) state array itself."""
+    return f"S_{name}[b, {cell}]"
+
+
+def _in_row(name: str, cell: str) -> str:
+    """The fused kernel's access to the current state of instance b: its row buffer ``c_``."""
+    return f"c_{name}[{cell}]"
+
+
+def _in_next(name: str, cell: str) -> str:
+    """The fused kernel's second row buffer ``n_`` (integrate writes it, the arrival reads it)."""
+    return f"n_{name}[{cell}]"
+
+
+def _couple(spec: ModelSpec, at=_in_state) -> str:
     """Per-instance pre-pass (b bound): ``cpl[i]``, the gap-junction and graded currents of
     every cell from the state before the tick (so the cells' update order does not matter);
-    incoming edges summed in CSR order."""
-    v = f"S_{spec.primary}"
-    lines = ["for i in range(n_cells):", "    c_sum = 0.0"]
+    incoming edges summed in CSR order. ``at(name, cell)``: where a cell's own state is read."""
+    v = spec.primary
+    lines = []
+    if spec.graded is not None:
+        # the sigmoid's denominator once per presynaptic cell, not once per edge (an exp each):
+        # every edge still divides its weight by it, the same numbers
+        lines += ["for j in range(n_cells):",
+                  f"    grd_den[j] = 1.0 + np.exp((P_graded_v_th_mv[j] - {at(v, 'j')}) / P_graded_delta_mv[j])"]
+    lines += ["for i in range(n_cells):", "    c_sum = 0.0"]
     if spec.gap is not None:
-        lines += [f"    v_i = {v}[b, i]", "    g_sum = 0.0",
+        lines += [f"    v_i = {at(v, 'i')}", "    g_sum = 0.0",
                   "    for e in range(P_gap_ptr[i], P_gap_ptr[i + 1]):",
-                  f"        g_sum += P_gap_w[e] * ({v}[b, P_gap_pre[e]] - v_i)",
+                  f"        g_sum += P_gap_w[e] * ({at(v, 'P_gap_pre[e]')} - v_i)",
                   "    c_sum += P_g_gap[i] * g_sum"]
     if spec.graded is not None:
-        lines += ["    s_sum = 0.0", "    for e in range(P_grd_ptr[i], P_grd_ptr[i + 1]):", "        j = P_grd_pre[e]",
-                  f"        s_sum += P_grd_w[e] / (1.0 + np.exp((P_graded_v_th_mv[j] - {v}[b, j]) / "
-                  "P_graded_delta_mv[j]))",
+        lines += ["    s_sum = 0.0", "    for e in range(P_grd_ptr[i], P_grd_ptr[i + 1]):",
+                  "        s_sum += P_grd_w[e] / grd_den[P_grd_pre[e]]",
                   "    c_sum += P_graded_scale[i] * s_sum"]
     lines.append("    cpl[i] = c_sum")
     return "\n".join(lines) if spec.gap is not None or spec.graded is not None else "pass"
 
 
-def _readout(spec: ModelSpec) -> str:
+def _readout(spec: ModelSpec, at=_in_state) -> str:
     """Motor readout of one tick (b, t bound, after the tick's clamps)."""
     if spec.readout is None:
         return "\n".join(["if motor.shape[0] > 0:", "    motor[t, b, 0] = n_left", "    motor[t, b, 1] = n_right"])
     own = [s.name for s in spec.state]
     pm = [p.name for p in spec.params]
-    args = ", ".join([f"S_{n}[b, c]" for n in own] + [f"P_{n}[c]" for n in pm] + ["dt_ms"])
+    args = ", ".join([at(n, "c") for n in own] + [f"P_{n}[c]" for n in pm] + ["dt_ms"])
     # a non-spiking cell's spike equivalents, summed in list order (as the general path sums)
     return "\n".join(["if motor.shape[0] > 0:", "    m_side = 0.0", "    for k in range(left.shape[0]):",
                       "        c = left[k]", f"        m_side += _readout({args})", "    motor[t, b, 0] = m_side",
@@ -179,11 +223,14 @@ def _readout(spec: ModelSpec) -> str:
                       f"        m_side += _readout({args})", "    motor[t, b, 1] = m_side"])
 
 
-def _integrate(spec: ModelSpec) -> str:
-    """Per-cell phase 1 (b, i bound): sets ``fire_i``."""
+def _integrate(spec: ModelSpec, src=_in_state, dst=_in_state) -> str:
+    """Per-cell phase 1 (b, i bound): sets ``fire_i``. The cell's own state and refractory
+    count are read at ``src`` and written at ``dst`` (the fused kernel: two row buffers, so
+    that a kept value is never a store of what was loaded from the same place, which LLVM
+    turns into a masked store: vmaskmovpd, microcoded and slow on AMD Zen)."""
     own = [s.name for s in spec.state]
     pm = [p.name for p in spec.params]
-    lines = [f"x_{n} = S_{n}[b, i]" for n in own]
+    lines = [f"x_{n} = {src(n, 'i')}" for n in own]
     kind = spec.synapse.kind
     if kind == "delta":
         lines.append("i_in = S_i_ext[b, i]")
@@ -210,9 +257,9 @@ def _integrate(spec: ModelSpec) -> str:
     step_args = ", ".join([f"x_{n}" for n in own] + ["i_in"] + [f"P_{n}[i]" for n in pm] + ["dt_ms"])
     # branch-free, so that LLVM vectorises the loop over a row of cells: every cell steps and
     # a refractory one keeps its old state (a select: the same numbers as not stepping it)
-    lines += ["r_left = S_refractory_left[b, i]", "live = r_left <= 0", f"r_new = _step({step_args})"]
-    lines += [f"S_{n}[b, i] = r_new[{k}] if live else x_{n}" for k, n in enumerate(own)]
-    lines.append("S_refractory_left[b, i] = r_left if live else r_left - 1")
+    lines += [f"r_left = {src('refractory_left', 'i')}", "live = r_left <= 0", f"r_new = _step({step_args})"]
+    lines += [f"{dst(n, 'i')} = _select(live, r_new[{k}], x_{n})" for k, n in enumerate(own)]
+    lines.append(f"{dst('refractory_left', 'i')} = _select(live, r_left, r_left - 1)")
     if spec.spiking is not None:
         th_args = ", ".join([f"r_new[{k}]" for k in range(len(own))] + [f"P_{n}[i]" for n in pm])
         lines.append(f"fire_i = live & P_can_fire[i] & _threshold({th_args})")
@@ -221,32 +268,43 @@ def _integrate(spec: ModelSpec) -> str:
     return "\n".join(lines)
 
 
-def _apply(spec: ModelSpec) -> str:
-    """Per-cell phase 3 (b, i, amt = arrived weight, fire_i bound): arrival, reset."""
+def _apply(spec: ModelSpec, src=_in_state, dst=_in_state) -> str:
+    """Per-cell phase 3 (b, i, amt = arrived weight, fire_i bound): arrival, reset. The own
+    state and refractory count are read at ``src`` and written at ``dst`` (as in
+    :func:`_integrate`); the input kind's state stays in its (B, N) arrays."""
     own = [s.name for s in spec.state]
     pm = [p.name for p in spec.params]
+    kind = spec.synapse.kind
     target = {"delta": getattr(spec.synapse, "var", ""), "exp": "i_syn", "alpha": "h_syn",
-              "conductance": "g_syn"}[spec.synapse.kind]
-    if spec.synapse.kind == "conductance" and spec.synapse.signed:
-        # the sign picks the channel: conductances stay >= 0
-        lines = ["if amt >= 0.0:", "    S_g_syn[b, i] += P_weight_scale[i] * amt", "else:",
-                 "    S_g_inh[b, i] -= P_weight_scale[i] * amt"]
-    else:
-        lines = [f"S_{target}[b, i] += P_weight_scale[i] * amt"]
+              "conductance": "g_syn"}[kind]
+    lines = []
     if spec.delays:
         # the ring of cell i: slot k arrives in k + 1 ticks; a delay of d ticks puts this
         # tick's amount in slot d - 1 and takes slot 0's
         lines = ["d_i = P_delay_ticks[i]", "if d_i > 0:", "    r0 = i * (S_delay_ring.shape[1] // n_cells)",
                  "    arrived = S_delay_ring[b, r0]", "    for q in range(d_i - 1):",
                  "        S_delay_ring[b, r0 + q] = S_delay_ring[b, r0 + q + 1]",
-                 "    S_delay_ring[b, r0 + d_i - 1] = amt", "    amt = arrived"] + lines
+                 "    S_delay_ring[b, r0 + d_i - 1] = amt", "    amt = arrived"]
+    if kind == "conductance" and spec.synapse.signed:
+        # the sign picks the channel (conductances stay >= 0), branch-free: the other channel
+        # gets 0.0 added, which leaves a conductance (never -0.0) as it was
+        lines += ["amt_exc = _select(amt >= 0.0, amt, 0.0)", "S_g_syn[b, i] += P_weight_scale[i] * amt_exc",
+                  "S_g_inh[b, i] -= P_weight_scale[i] * (amt - amt_exc)"]
+    elif kind != "delta":
+        lines.append(f"S_{target}[b, i] += P_weight_scale[i] * amt")
+    lines += [f"y_{n} = {src(n, 'i')} + P_weight_scale[i] * amt" if kind == "delta" and n == target else
+              f"y_{n} = {src(n, 'i')}" for n in own]
     if spec.spiking is not None:
         # every cell's reset computed, a fired cell's kept (a select, vectorisable as above)
-        lines += [f"y_{n} = S_{n}[b, i]" for n in own]
         args = ", ".join([f"y_{n}" for n in own] + [f"P_{n}[i]" for n in pm])
         lines.append(f"r_new = _reset({args})")
-        lines += [f"S_{n}[b, i] = r_new[{k}] if fire_i else y_{n}" for k, n in enumerate(own)]
-        lines.append("S_refractory_left[b, i] = P_refractory_ticks[i] - 1 if fire_i else S_refractory_left[b, i]")
+        lines += [f"{dst(n, 'i')} = _select(fire_i, r_new[{k}], y_{n})" for k, n in enumerate(own)]
+        lines.append(f"{dst('refractory_left', 'i')} = _select(fire_i, P_refractory_ticks[i] - 1, "
+                     f"{src('refractory_left', 'i')})")
+    else:
+        lines += [f"{dst(n, 'i')} = y_{n}" for n in own]
+        if src is not dst:
+            lines.append(f"{dst('refractory_left', 'i')} = {src('refractory_left', 'i')}")
     return "\n".join(lines)
 
 
@@ -255,7 +313,7 @@ _TEMPLATE = '''\
 import numpy as np
 from numba import njit
 
-# _step, _threshold, _reset (the model's functions) and _electrode_set are set by the
+# _select, _step, _threshold, _reset (the model's functions) and _electrode_set are set by the
 # composer on this module before it runs.
 
 # error_model="numpy": a float division by zero gives inf / nan rather than a Python
@@ -267,6 +325,7 @@ _JIT = dict(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 def phase_fire({sig}, fires):
     n_inst, n_cells = S_i_ext.shape
     cpl = np.zeros(n_cells, dtype=np.float64)
+    grd_den = np.zeros(n_cells, dtype=np.float64)
     for b in range(n_inst):
 {couple8}
         for i in range(n_cells):
@@ -310,7 +369,13 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
     mark = np.zeros(n_cells, dtype=np.bool_)
     stim_list = np.empty(n_cells, dtype=np.int64)
     cpl = np.zeros(n_cells, dtype=np.float64)
+    grd_den = np.zeros(n_cells, dtype=np.float64)  # graded: 1 + exp(...) of each presynaptic cell
+    # instance b's own state in two row buffers: c_ (the state between ticks) and n_ (after
+    # integrating); see _integrate for why
+{buffers4}
     for b in range(b_lo, b_hi):
+        for i in range(n_cells):
+{load_rows12}
         for t in range(n_ticks):
             if active.shape[0] > 0 and not active[t, b]:
                 if motor.shape[0] > 0:
@@ -318,12 +383,12 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                     motor[t, b, 1] = 0.0
                 if rec_state.shape[0] > 0:
                     for r in range(rec_cells.shape[0]):
-                        rec_state[t, b, r] = S_{primary}[b, rec_cells[r]]
+                        rec_state[t, b, r] = c_{primary}[rec_cells[r]]
                 continue
             for k in range(inj_ptr[t], inj_ptr[t + 1]):
                 S_i_ext[b, inj_cell[k]] += inj_val[k]
             for k in range(clamp_ptr[t], clamp_ptr[t + 1]):
-                S_{primary}[b, clamp_cell[k]] = clamp_val[k]
+                c_{primary}[clamp_cell[k]] = clamp_val[k]
             # 1-2. couplings (gap junctions, graded), integrate, threshold
 {couple12}
             for i in range(n_cells):
@@ -358,7 +423,7 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                 fire_i = fires[i]
 {apply16}
             for k in range(clamp_ptr[t], clamp_ptr[t + 1]):
-                S_{primary}[b, clamp_cell[k]] = clamp_val[k]
+                c_{primary}[clamp_cell[k]] = clamp_val[k]
             n_left = 0
             n_right = 0
             for k in range(n_fired):
@@ -371,7 +436,9 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
 {readout12}
             if rec_state.shape[0] > 0:
                 for r in range(rec_cells.shape[0]):
-                    rec_state[t, b, r] = S_{primary}[b, rec_cells[r]]
+                    rec_state[t, b, r] = c_{primary}[rec_cells[r]]
+        for i in range(n_cells):
+{store_rows12}
 '''
 
 
@@ -379,7 +446,13 @@ def generate_source(spec: ModelSpec) -> str:
     """The kernels' Python source for ``spec`` (see the module docstring)."""
     state, params = _names(spec)
     sig = ", ".join([f"S_{n}" for n in state] + [f"P_{n}" for n in params] + ["dt_ms"])
-    integrate, apply, couple, readout = _integrate(spec), _apply(spec), _couple(spec), _readout(spec)
+    integrate, apply, couple = _integrate(spec), _apply(spec), _couple(spec)
+    rows = [s.name for s in spec.state] + ["refractory_left"]
+    buffers = "\n".join(f"{w}_{n} = np.empty(n_cells, dtype=S_{n}.dtype)" for n in rows for w in "cn")
+    load_rows = "\n".join(f"c_{n}[i] = S_{n}[b, i]" for n in rows)
+    store_rows = "\n".join(f"S_{n}[b, i] = c_{n}[i]" for n in rows)
+    f_integrate, f_apply = _integrate(spec, _in_row, _in_next), _apply(spec, _in_next, _in_row)
+    f_couple, readout = _couple(spec, _in_row), _readout(spec, _in_row)
     if spec.readout is None:
         readout_cell = "out[b, c] = 0.0"
     else:
@@ -387,11 +460,12 @@ def generate_source(spec: ModelSpec) -> str:
                           ["dt_ms"])
         readout_cell = f"out[b, c] = _readout({cargs})"
     return _TEMPLATE.format(
-        couple8=textwrap.indent(couple, " " * 8), couple12=textwrap.indent(couple, " " * 12),
+        couple8=textwrap.indent(couple, " " * 8), couple12=textwrap.indent(f_couple, " " * 12),
         readout12=textwrap.indent(readout, " " * 12), readout_cell12=textwrap.indent(readout_cell, " " * 12),
-        name=spec.name, sig=sig, primary=spec.primary,
-        integrate8=textwrap.indent(integrate, " " * 12), integrate12=textwrap.indent(integrate, " " * 16),
-        apply8=textwrap.indent(apply, " " * 12), apply16=textwrap.indent(apply, " " * 16),
+        name=spec.name, sig=sig, primary=spec.primary, buffers4=textwrap.indent(buffers, " " * 4),
+        load_rows12=textwrap.indent(load_rows, " " * 12), store_rows12=textwrap.indent(store_rows, " " * 12),
+        integrate8=textwrap.indent(integrate, " " * 12), integrate12=textwrap.indent(f_integrate, " " * 16),
+        apply8=textwrap.indent(apply, " " * 12), apply16=textwrap.indent(f_apply, " " * 16),
     )
 
 
@@ -422,7 +496,7 @@ def compose(spec: ModelSpec) -> ComposedKernels:
     from worminator.models.electrode_sets import electrode_set
 
     fns = spec.functions()
-    attrs = {"_step": fns["step"], "_threshold": fns.get("threshold"), "_reset": fns.get("reset"),
+    attrs = {"_select": select, "_step": fns["step"], "_threshold": fns.get("threshold"), "_reset": fns.get("reset"),
              "_readout": fns.get("readout"), "_electrode_set": electrode_set}
     path = cache_dir() / f"{safe}.py"
     module = import_source(path, source, f"_worminator_composed_{safe}", attrs)
