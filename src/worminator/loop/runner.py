@@ -45,6 +45,9 @@ from worminator.models.simd import thread_pool
 CHUNK_PERIODS = 250
 #: the compiled run gives each thread at least this many robots (fewer: one thread)
 MIN_ROBOTS_PER_THREAD = 64
+#: a compiled run's slices are cut at multiples of this many robots where they are wider
+#: (the lif lane kernel's groups; 16 x 64 doubles per cell, no partial group)
+SLICE_ALIGN = 16
 
 
 class ClosedLoop:
@@ -411,11 +414,18 @@ class ClosedLoop:
             self.sim.raise_overflow(overflow, tick_offset=int(fault[0]))
         self._after_compiled(traj, t0, n)
 
-    def _slices(self) -> list[tuple[int, int]]:
-        """The compiled run's robot slices, one per thread (at least MIN_ROBOTS_PER_THREAD each)."""
+    def _slices(self, steps: int = 1) -> list[tuple[int, int]]:
+        """The compiled run's robot slices, one per thread: at least MIN_ROBOTS_PER_THREAD
+        brain ticks per period each (a brain of ``steps`` ticks a period counts ``steps``:
+        a lif brain's 200 steps are worth a thread of their own), cut at multiples of
+        SLICE_ALIGN robots for such brains where the slices are wider (whole lane groups of
+        the SIMD kernels)."""
         B = self.n_robots
-        k = max(1, min(numba.get_num_threads(), B // MIN_ROBOTS_PER_THREAD))
-        return [(c * B // k, (c + 1) * B // k) for c in range(k)]
+        k = max(1, min(numba.get_num_threads(), B * steps // MIN_ROBOTS_PER_THREAD, B))
+        cuts = [c * B // k for c in range(k + 1)]
+        if steps > 1 and B >= k * SLICE_ALIGN:  # (busbice's slices as they were)
+            cuts = [0, *(round(c * B / k / SLICE_ALIGN) * SLICE_ALIGN for c in range(1, k)), B]
+        return [(lo, hi) for lo, hi in zip(cuts, cuts[1:], strict=False) if hi > lo]
 
     def _run_compiled_contract(self, traj: Trajectories, t0: int, n: int) -> None:
         """Rows t0..t0+n-1 of ``traj``: n periods of every robot in compiled code for a
@@ -424,8 +434,8 @@ class ClosedLoop:
         n step()s)."""
         steps = self.brain_steps_per_period
         chunk = max(contract_periods.tick_chunks(steps)[0], 1)
-        bounds = self._slices()
-        key = (self.n_robots, len(bounds), id(self._fire_sets), steps)
+        bounds = self._slices(steps)
+        key = (tuple(bounds), id(self._fire_sets), steps)
         if getattr(self, "_contract_key", None) != key:
             max_set = int(np.diff(self._fire_sets[0]).max(initial=0))
             self._contract_scratch = [contract_periods.make_scratch(hi - lo, steps, max_set, self.world.beam_buffer_size)
