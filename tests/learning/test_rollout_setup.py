@@ -33,3 +33,27 @@ def test_world_starts_from_the_streams_it_is_given():
 def test_wrong_streams_are_named(bad):
     with pytest.raises(ConfigError, match=r"streams must be \(3, 4\) uint64"):
         World(3, streams=bad)
+
+
+def test_chunks_taken_by_threads_give_the_one_call_measures(monkeypatch):
+    # the compiled rollout runs a World's robots in chunks of whole candidates that the
+    # threads take in turn: chunks of one candidate on 3 threads, two food worlds, equal to
+    # one call per world on one thread
+    from worminator.connectome import load
+    from worminator.learning import evaluate as ev
+    from worminator.learning.params import ParameterSpace
+    from worminator.learning.tasks import Start, load_task
+
+    worm = load()
+    task = load_task("chemotaxis").replace(episode_s=10.0)
+    space = ParameterSpace.from_spec(task.space, worm)
+    X = np.vstack([space.x0(), np.random.default_rng(8).uniform(0.5, 2.5, (4, space.dim))])
+    weights = space.weights(worm, X)
+    starts = (Start(-2.0, 0.0, 90.0, seed=0), Start(-1.5, 1.0, 200.0, seed=4),
+              Start(0.0, -2.0, 70.0, seed=7, food_m=(0.0, 2.0)))
+    whole = ev.rollout(task, worm, weights, starts, threads=1, compiled=True)
+    monkeypatch.setattr(ev, "ROBOTS_PER_CALL", 1)
+    chunked = ev.rollout(task, worm, weights, starts, threads=3, compiled=True)
+    for k in whole:
+        np.testing.assert_array_equal(chunked[k], whole[k], err_msg=k)
+    assert np.any(whole["distance_m"] > 0)

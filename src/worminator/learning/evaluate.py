@@ -35,6 +35,7 @@ Measures (each (C, S), :data:`MEASURES`); distances are to the nearest food sour
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import os
 from dataclasses import dataclass
@@ -64,6 +65,9 @@ COVERAGE_GRID_M = 0.5
 REVERSAL_WINDOW_S = 2.0
 #: a rollout thread's smallest share of robots (fewer: starting a thread costs more than it saves)
 ROBOTS_PER_THREAD = 256
+#: robots per compiled episode call (whole candidates): 64 (8 candidates x 8 starts) keep a
+#: call's brain state, fired masks and weights (~0.3 MB) in a core's L2 through the episode
+ROBOTS_PER_CALL = 64
 
 
 @dataclass
@@ -152,19 +156,21 @@ def evaluate(task: Task, connectome: Connectome, space: ParameterSpace, X, start
 def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tuple[Start, ...], *,
             threads: int | None = None, compiled: bool | None = None) -> dict[str, np.ndarray]:
     """The measures (name -> (C, S)) of candidates with edge weights (C, n_edges) from
-    ``starts``: C x S robots in one batch (see the module docstring), stepped in ``threads``
-    slices (default :func:`rollout_threads`; at most one per candidate). compiled: each
-    world's episode as one call of :func:`~worminator.learning.episode_kernel.run_episode`
-    (default: unless the sensor map has inject / clamp bindings, which only the period by
-    period loop applies); False: period by period from Python. The measures are the same."""
+    ``starts``: C x S robots in one batch (see the module docstring), on ``threads`` threads
+    (default :func:`rollout_threads`). compiled: the robots of each World (one per food
+    position) in chunks of whole candidates (about :data:`ROBOTS_PER_CALL` robots), each
+    chunk's episode one call of :func:`~worminator.learning.episode_kernel.run_episode`, the
+    threads taking chunks in turn (default: unless the sensor map has inject / clamp
+    bindings, which only the period by period loop applies); False: period by period from
+    Python, the candidates in ``threads`` slices (at most one per candidate). The measures
+    are the same."""
     C, S = weights.shape[0], len(starts)
     # rows grouped by food position (one World each); within a group, candidate-major
     groups: dict[tuple | None, list[int]] = {}
     for s, st in enumerate(starts):
         groups.setdefault(None if st.food_m is None else tuple(st.food_m), []).append(s)
-    # the robots run in independent slices (candidates split evenly), one thread each: a
-    # slice's brains and bodies step its whole episode with no per-tick barrier between
-    # threads (numba's per-tick threads were 2.5x slower than one thread on a loaded machine)
+    # the robots run in independent chunks or slices, on threads with no per-tick barrier
+    # between them (numba's per-tick threads were 2.5x slower than one thread on a loaded machine)
     # the body's components loaded once (each World would parse their files again)
     try:
         body = {"robot": load_robot(task.robot), "scanner": load_scanner(task.scanner),
@@ -174,7 +180,9 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     if compiled is None:
         compiled = not body["sensor_map"].analogue
     n_slices = rollout_threads(C * S, compiled=compiled) if threads is None else max(1, int(threads))
-    parts = [p for p in np.array_split(np.arange(C), n_slices) if p.size]
+    # compiled: one World per food position, its robots run in chunks that the threads take
+    # in turn (below); the period loop: the candidates split into slices, a World each
+    parts = [np.arange(C)] if compiled else [p for p in np.array_split(np.arange(C), n_slices) if p.size]
     arenas = {}
     for food, ss in groups.items():
         arenas[food] = arena = world_arena(task, food)
@@ -221,25 +229,56 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     # own candidates' weights only (instances renumbered to them): the weights' set-up
     # (CSR order, integer widths, the state's headroom) is done once per candidate
     network = brain_network(connectome, order=task.order, readout=task.readout)
-    brains = []
-    for a, b in spans:
+
+    def brain_for(a: int, b: int) -> PopulationBrain:
         own, local = np.unique(row_c[a:b], return_inverse=True)
-        brains.append(PopulationBrain(connectome, weights[own], local, order=task.order, readout=task.readout,
-                                      network=network))
+        return PopulationBrain(connectome, weights[own], local, order=task.order, readout=task.readout,
+                               network=network)
 
     if compiled:
-        # each world's episode and then its measures in one compiled call each, in the
-        # slice's thread (both let go of the GIL): only (B,) measures come back
-        def run_slice(k: int) -> dict[str, np.ndarray]:
-            parts = [_compiled_measures(task, worlds[q], _run_compiled(worlds[q], brains[q], n_ticks, brain_dt_s),
-                                        brain_dt_s) for q in range(*slices[k])]
-            return {name: np.concatenate([m[name] for m in parts]) for name in parts[0]}
+        # a world's robots run in chunks of whole candidates, ROBOTS_PER_CALL robots or so
+        # (a chunk's brain state, fired masks and weights stay in a core's L2 through its
+        # episode), taken in turn by the threads, so they finish together; a chunk's episode
+        # and then its measures are one compiled call each, in its thread (both let go of the
+        # GIL; its brain is built there too, while the other threads run): only (B,) measures
+        # come back
+        chunks = []
+        for q, ((a, b), ss) in enumerate(zip(spans, groups.values(), strict=True)):
+            step = len(ss) * max(1, ROBOTS_PER_CALL // len(ss))
+            chunks += [(q, lo, min(lo + step, b - a)) for lo in range(0, b - a, step)]
+        done: list = [None] * len(chunks)
+        taken = itertools.count()  # next() is atomic under the GIL: each chunk runs once
+
+        def run_chunks() -> None:
+            for i in iter(taken.__next__, None):
+                if i >= len(chunks):
+                    return
+                q, lo, hi = chunks[i]
+                a = spans[q][0]
+                brain = brain_for(a + lo, a + hi)
+                done[i] = _compiled_measures(task, worlds[q], _run_compiled(worlds[q], brain, n_ticks, brain_dt_s,
+                                                                            lo, hi), brain_dt_s)
+
+        n_threads = min(n_slices, len(chunks))
+        if n_threads == 1:
+            run_chunks()
+        else:
+            from concurrent.futures import ThreadPoolExecutor
+
+            with ThreadPoolExecutor(max_workers=n_threads, thread_name_prefix="rollout") as pool:
+                for f in [pool.submit(run_chunks) for _ in range(n_threads)]:
+                    f.result()  # a chunk's error is raised here
+        for w in worlds:
+            for _ in range(n_ticks):  # as World.act keeps it, one period at a time
+                w.time_s += brain_dt_s
+        measured = [{name: np.concatenate([m[name] for m in done]) for name in done[0]}]
     else:
         xs = np.empty((n_ticks + 1, B))
         ys = np.empty((n_ticks + 1, B))
         contact = np.zeros((n_ticks, B), bool)
         touch = np.zeros((n_ticks, B), bool)
         backward = np.zeros((n_ticks, B), bool)
+        brains = [brain_for(a, b) for a, b in spans]
 
         def run_slice(k: int) -> dict[str, np.ndarray]:
             for q in range(*slices[k]):
@@ -255,7 +294,9 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
             return _measures(task, worlds[q0:q1], [(a - lo_k, b - lo_k) for a, b in spans[q0:q1]], xs[:, cols],
                              ys[:, cols], contact[:, cols], touch[:, cols], backward[:, cols], brain_dt_s)
 
-    if len(slices) == 1:
+    if compiled:
+        pass
+    elif len(slices) == 1:
         measured = [run_slice(0)]
     else:
         from concurrent.futures import ThreadPoolExecutor
@@ -272,7 +313,7 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
 def rollout_threads(n_robots: int, *, compiled: bool = True) -> int:
     """How many slices (threads) a rollout of n_robots runs in: numba's thread count
     (``NUMBA_NUM_THREADS``), one per ROBOTS_PER_THREAD robots at most. Compiled episodes
-    (one GIL-free call per world) take them all. The period-by-period loop takes at most
+    (GIL-free calls per chunk of robots) take them all. The period-by-period loop takes at most
     one more than the cores the load average leaves idle: its slices hand the GIL to each
     other between kernels, and on a machine loaded past its cores each hand-over waits for
     the scheduler (2 slices measured 1.5x slower than 1 at load 3.7 on 2 cores). The
@@ -285,30 +326,34 @@ def rollout_threads(n_robots: int, *, compiled: bool = True) -> int:
     return max(1, min(most, 1 + int(max(idle, 0.0))))
 
 
-def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: float) -> tuple[np.ndarray, ...]:
-    """One world's episode (its b robots, brain instance k = robot k) in compiled calls of
-    :func:`~worminator.learning.episode_kernel.run_episode` (one, unless the brain's state
-    must widen on the way). Returns its records, as :func:`_step_episode` records them:
-    xs, ys (n_ticks + 1, b) float64, contact, touch, backward (n_ticks, b) bool, C-contiguous."""
+def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: float, lo: int = 0,
+                  hi: int | None = None) -> tuple[np.ndarray, ...]:
+    """The episode of a world's robots lo..hi-1 (b of them, brain instance k = robot lo + k)
+    in compiled calls of :func:`~worminator.learning.episode_kernel.run_episode` (one,
+    unless the brain's state must widen on the way). Returns their records, as
+    :func:`_step_episode` records them: xs, ys (n_ticks + 1, b) float64, contact, touch,
+    backward (n_ticks, b) bool, C-contiguous. The caller advances ``world.time_s``."""
     from worminator.body.world import act_kernel
     from worminator.kernel_calls import address_of
     from worminator.learning.act_kernel import act_body
     from worminator.learning.brains import tick_lanes
     from worminator.learning.episode_kernel import run_episode
 
-    b = world.n_robots
+    hi = world.n_robots if hi is None else hi
+    b = hi - lo
     smap = world.sensor_map
     fire_sets = brain.fire_sets(smap)
     # the world's own contiguous records: the kernels' argument types are the same for
     # every slice (one compile), and each thread writes its own memory
     own = (np.empty((n_ticks + 1, b)), np.empty((n_ticks + 1, b)), np.zeros((n_ticks, b), np.bool_),
            np.zeros((n_ticks, b), np.bool_), np.zeros((n_ticks, b), np.bool_))
-    own[0][0], own[1][0] = world.x_m, world.y_m
-    sense_state, act_state = world.sense_state(), world.act_state()
+    own[0][0], own[1][0] = world.x_m[lo:hi], world.y_m[lo:hi]
+    # views of robots lo..hi-1 (contiguous, so the kernels' argument types are the world's)
+    sense_state, act_state = world.sense_state(lo, hi), world.act_state(lo, hi)
     ticked, no_pause = np.zeros(b, np.bool_), np.zeros(b, np.bool_)
     left, right = np.zeros(b), np.zeros(b)
     scratch = (np.empty(world.beam_buffer_size), ticked, no_pause, left, right, np.zeros(b, np.bool_))
-    choice = world.fire_choice  # the sense kernel writes each robot's electrode set here
+    choice = world.fire_choice[lo:hi]  # the sense kernel writes each robot's electrode set here
     touch_outcome = 0 if smap.n_rules else -2
     busbice_motor = world.motor.kind == KIND_BUSBICE
     sense = address_of(world.sense_entry, (ticked, scratch[0], *sense_state))
@@ -324,8 +369,6 @@ def _run_compiled(world: World, brain: PopulationBrain, n_ticks: int, dt_s: floa
         run_episode(t, t + n, float(dt_s), busbice_motor, touch_outcome, args, choice, sense_state, act_state,
                     scratch, own, (sense, lanes, act))
         t += n
-    for _ in range(n_ticks):  # as World.act keeps it, one period at a time
-        world.time_s += dt_s
     return own
 
 
