@@ -173,7 +173,8 @@ def _run_lif_range(
     dec[:n_cells] = decay
     thr[:n_cells] = v_threshold
     words = np.zeros((n_pad + 63) // 64, dtype=np.int64)  # fired cells as bits, 64 per word
-    fired_list = np.empty(n_cells, dtype=np.int64)
+    # unsigned cell numbers: numba adds negative-index wraparound to every signed index
+    fired_list = np.empty(n_cells, dtype=np.uint64)
     stim_mark = np.zeros(n_cells, dtype=np.bool_)
     stim_list = np.empty(n_cells, dtype=np.int64)
     for b in range(b_lo, b_hi):
@@ -191,10 +192,14 @@ def _run_lif_range(
                         rec_v[t, b, r] = vb[rec_cells[r]]
                 continue
             # 1-2. integrate (held while refractory), threshold: branch-free, CHUNK cells at a time
-            for w in range(words.shape[0]):
-                words[w] = 0
+            # (a word is built in a register and stored once: "words[w] |= ..." per chunk made
+            # a store-to-load chain through memory)
+            acc = np.int64(0)
             for i0 in range(0, n_pad, CHUNK):
-                words[i0 >> 6] |= lif_integrate_cells(vb, rb, v_inf, dec, thr, i0) << (i0 & 63)
+                acc |= lif_integrate_cells(vb, rb, v_inf, dec, thr, i0) << (i0 & 63)
+                if (i0 & 63) == 64 - CHUNK or i0 + CHUNK == n_pad:
+                    words[i0 >> 6] = acc
+                    acc = 0
             n_fired = 0  # fired cells ascending
             for w in range(words.shape[0]):
                 bits = words[w]
@@ -205,7 +210,7 @@ def _run_lif_range(
             # 3. fired cells deliver, then electrode-fired ones (a set: a cell named twice counts once)
             for k in range(n_fired):
                 j = fired_list[k]
-                scatter_add(vb, post, amount, indptr[j], indptr[j + 1])
+                scatter_add(vb, post, amount, indptr[j], indptr[j + np.uint64(1)])
             n_stim = electrode_set(t, b, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, stim_mark, stim_list)
             for k in range(n_stim):
                 s = stim_list[k]
