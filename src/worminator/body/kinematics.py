@@ -584,6 +584,22 @@ def wrap_angle(a):
     return (a + np.pi) % _TWO_PI - np.pi
 
 
+@njit(cache=True, inline="always")
+def store_pose(i, x, y, th, ch, sh, v, w, x_out, y_out, heading_out, cos_out, sin_out, v_out, w_out):
+    """Robot i's driven pose and velocity into the (n,) state arrays: the heading wrapped
+    into [-pi, pi) and the carried (cos, sin) pair renormalised (rotations keep its norm to
+    ~1 ulp each; dividing once per period keeps it from drifting). The body's pose and the
+    wheel odometry's, in both physics, are stored the same way."""
+    norm = np.sqrt(ch * ch + sh * sh)
+    x_out[i] = x
+    y_out[i] = y
+    heading_out[i] = wrap_angle(th)
+    cos_out[i] = ch / norm
+    sin_out[i] = sh / norm
+    v_out[i] = v
+    w_out[i] = w
+
+
 @njit(cache=True)
 def _drive_batch(x, y, heading, v, w, v_cmd, w_cmd, dt, limits, circles, segments, contact, ramp_tol, slide_mu):
     for i in range(x.shape[0]):

@@ -58,7 +58,7 @@ import numpy as np
 from numba import njit
 
 from worminator.body.arena import Arena, load_arena
-from worminator.body.kinematics import MIN_PLACEMENT_GAP_M, arc_step, wrap_angle
+from worminator.body.kinematics import MIN_PLACEMENT_GAP_M, arc_step, store_pose
 from worminator.body.motor_map import (
     KIND_LAW,
     MOTOR_MAP_TYPES,
@@ -349,14 +349,7 @@ def odometry_steps(ctrl, n_steps, step_s, half_sep, wheel_r, x_odom, y_odom, hea
             xo += dx
             yo += dy
             tho += w * step_s
-        norm = np.sqrt(cho * cho + sho * sho)
-        x_odom[i] = xo
-        y_odom[i] = yo
-        heading_odom[i] = wrap_angle(tho)
-        cos_odom[i] = cho / norm
-        sin_odom[i] = sho / norm
-        v_odom[i] = v
-        w_odom[i] = w
+        store_pose(i, xo, yo, tho, cho, sho, v, w, x_odom, y_odom, heading_odom, cos_odom, sin_odom, v_odom, w_odom)
 
 
 @njit(cache=True)

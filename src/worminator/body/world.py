@@ -39,7 +39,7 @@ from worminator.body.kinematics import (
     drive_shadowed,
     limits_array,
     slide_friction,
-    wrap_angle,
+    store_pose,
 )
 from worminator.body.motor_map import (
     KIND_LAW,
@@ -541,26 +541,11 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
                                                                   np.inf, ramp_tol, -1.0)
             hit_any = hit_any or hit
             t_left -= d
-        # renormalise the carried (cos, sin) pair: rotations keep its norm to ~1 ulp each
-        norm = np.sqrt(ch * ch + sh * sh)
-        x[i] = xi
-        y[i] = yi
-        heading[i] = wrap_angle(th)
-        cos_h[i] = ch / norm
-        sin_h[i] = sh / norm
-        v[i] = vi
-        w[i] = wi
+        store_pose(i, xi, yi, th, ch, sh, vi, wi, x, y, heading, cos_h, sin_h, v, w)
         gap_lb[i] = gap
         contact[i] = hit_any
         busy[i] = prog[i, P_IDX] < prog[i, P_NSEG]
-        norm = np.sqrt(cho * cho + sho * sho)
-        x_odom[i] = xo
-        y_odom[i] = yo
-        heading_odom[i] = wrap_angle(tho)
-        cos_odom[i] = cho / norm
-        sin_odom[i] = sho / norm
-        v_odom[i] = vo
-        w_odom[i] = wo
+        store_pose(i, xo, yo, tho, cho, sho, vo, wo, x_odom, y_odom, heading_odom, cos_odom, sin_odom, v_odom, w_odom)
 
 
 __all__ = ["World", "act_kernel", "sense_kernel"]
