@@ -451,6 +451,9 @@ class ClosedLoop:
                  self._contract_scratch[c], (w.fire_choice[lo:hi], self._touch_outcome, w.observed[lo:hi],
                                              traj.observed))
                 for c, (lo, hi) in enumerate(bounds)]
+        if id(periods) not in self._compiled_for:
+            self._compile_contract_callees(periods, args[0])
+            self._compiled_for.add(id(periods))
         if len(args) == 1:
             periods(*args[0])
         else:
@@ -460,6 +463,23 @@ class ClosedLoop:
             for f in futures:
                 f.result()
         self._after_compiled(traj, t0, n)
+
+    def _compile_contract_callees(self, periods: contract_periods.ContractPeriods, args: tuple) -> None:
+        """Before the first call of a cold contract period loop (a first run), a child
+        process compiles the loop into numba's disk cache while this one compiles its
+        callees (sense, act, the brain's kernel: a composed one cannot compile in a child);
+        as :meth:`_compile_callees` does for busbice's. Same machine code either way."""
+        physics_dt, brain, sense_state, act_state, scratch = args[4], args[6], args[7], args[8], args[13]
+        callees = periods.callees(physics_dt, brain, sense_state, act_state, scratch)
+        if not kernel_cache.is_cold([periods.kernel]):
+            return
+        loop_args = (*args[:6], brain.head, brain.middle, *args[7:], ((0, 1),) * 3)
+        child = kernel_cache.compile_in_child([(periods.kernel, loop_args)])
+        if child is None:
+            return
+        for kernel, kernel_args in callees:
+            address_of(kernel, kernel_args)
+        child.wait()
 
     def _after_compiled(self, traj: Trajectories, t0: int, n: int) -> None:
         """The loop's and the brain's counters after n compiled periods, as n step()s leave them."""
