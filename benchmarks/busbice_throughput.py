@@ -13,13 +13,26 @@ every accumulator), so the figures compare equal work.
 
     python benchmarks/busbice_throughput.py            # defaults: 1024 instances, 200 ticks
     python benchmarks/busbice_throughput.py --instances 64 --ticks 2000 --json out.json
+    python benchmarks/busbice_throughput.py --baseline cdd3fff~1   # + the lane kernel, old vs new
+
+``--baseline REV`` adds, in the same process, the lane kernel of ``REV``'s
+``models/busbice.py`` against this tree's on the same captured inputs, alternating, on one
+thread (``run_busbice_lanes_serial``), timed in thread CPU seconds (the figure a loaded
+machine disturbs least), results checked identical before the ratio is printed; and the
+fixed cost of one empty ``_lanes_blocks`` call (no blocks: the per-call set-up the closed
+loop pays once per period per thread), called by address as ``loop/fused.py`` does.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib.util
 import json
+import subprocess
 import sys
+import time
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -177,8 +190,9 @@ def tick_work(connectome, dtype, n_instances=1024, n_ticks=50, p_touch=0.5, seed
       default n_ticks);
     - cache_bytes: traffic within the block's working set (state, fired-lane rows and
       electrode input, block_bytes, L2-resident): the state read and written twice
-      (threshold pass, update) 4 N itemsize, the fired rows written N x 2 B and read once
-      per in-edge E x 2 B, the in-edge lists E x 10 B shared by the block's lanes."""
+      (threshold pass, update) 4 N itemsize, the int8 fired-lane rows written N x 1 B and
+      read once per in-edge E x 1 B (and once per cell by the update, N x 1 B), the in-edge
+      lists E x 10 B shared by the block's lanes."""
     from worminator.engine import Simulation, compile_network
     from worminator.models.busbice import LANE_BLOCK, BusbiceModel
 
@@ -196,8 +210,8 @@ def tick_work(connectome, dtype, n_instances=1024, n_ticks=50, p_touch=0.5, seed
     n_electrode = float(np.where(choices, touch.size, food.size).mean())
     bench_ticks = n_ticks if state_ticks is None else state_ticks
     dram = 8 * n_electrode + 8 + 1 + 16 + 2 * n_cells * itemsize / bench_ticks
-    cache = 4 * n_cells * itemsize + 2 * n_cells + 2 * n_edges + 10 * n_edges / LANE_BLOCK
-    block = n_cells * LANE_BLOCK * (itemsize + 2 + 2)
+    cache = 4 * n_cells * itemsize + 2 * n_cells + n_edges + 10 * n_edges / LANE_BLOCK
+    block = n_cells * LANE_BLOCK * (itemsize + 1 + 2)  # state, fired-lane rows (int8), electrode input (int16)
     # every in-edge in every lane, plus one push per electrode cell's out-edge per block
     # (both sets occur in nearly every block of 64 random choices)
     lane_adds = n_edges + (out_degree[touch].sum() + out_degree[food].sum()) / LANE_BLOCK
@@ -240,6 +254,120 @@ def bench_engine(connectome, dtype, n_instances, n_ticks, repeats, p_touch, seed
             "best_rate": work / timer.best, "median_rate": work / timer.median, "worst_rate": work / timer.worst}
 
 
+class ThreadCpuTimer(Timer):
+    """Timer of the calling thread's CPU seconds (time.thread_time) instead of wall."""
+
+    def __enter__(self):
+        self._t0 = time.thread_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.samples.append(time.thread_time() - self._t0)
+
+
+def load_baseline_kernel(rev: str):
+    """``REV``'s models/busbice.py as a module of its own (``busbice_at_<rev>``), its numba
+    cache in a folder of its own under /tmp. Its import-time registration and cache guard
+    are left out (they would act on this tree's model registry and caches)."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        src = subprocess.run(["git", "show", f"{rev}:src/worminator/models/busbice.py"], cwd=root, check=True,
+                             capture_output=True, text=True).stdout
+    except subprocess.CalledProcessError as e:
+        raise SystemExit(f"--baseline {rev}: git show failed: {e.stderr.strip()}") from None
+    src = "\n".join(line for line in src.splitlines()
+                    if line.strip() not in ("_guard_kernel_cache()", "register_model(BusbiceModel())"))
+    name = "busbice_at_" + "".join(c if c.isalnum() else "_" for c in rev)
+    folder = Path("/tmp") / f"worminator-{name}-{zlib.crc32(src.encode()):08x}"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{name}.py"
+    if not path.exists() or path.read_text() != src:
+        path.write_text(src)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+@contextlib.contextmanager
+def _captured_lane_calls():
+    """Simulation's lane-kernel calls recorded instead of run (their arguments, as passed)."""
+    import worminator.engine.simulation as simulation
+
+    calls, saved = [], (simulation.run_busbice_lanes, simulation.run_busbice_lanes_serial)
+
+    def record(*args):
+        calls.append(args)
+        args[-1][:, 0] = -1  # overflow: none (the run's caller reads it)
+
+    simulation.run_busbice_lanes = simulation.run_busbice_lanes_serial = record
+    try:
+        yield calls
+    finally:
+        simulation.run_busbice_lanes, simulation.run_busbice_lanes_serial = saved
+
+
+def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p_touch, seed):
+    """Baseline's and this tree's run_busbice_lanes_serial on the same inputs (the arguments
+    Simulation.run passes for one benchmark call), alternating, thread CPU seconds; and
+    whether the final state and motor readout are identical."""
+    from worminator.engine import Simulation, compile_network
+    from worminator.models import busbice
+
+    net = compile_network(connectome, busbice.BusbiceModel(dtype=dtype))
+    touch, food = _sets(net)
+    rng = np.random.default_rng(seed)
+    sim = Simulation(net, n_instances)
+    with _captured_lane_calls() as calls:
+        sim.run(n_ticks, schedule_from_choices(random_choices(rng, n_ticks, n_instances, p_touch), touch, food),
+                record=False)
+    acc0, *args = calls[0]
+    motor, overflow = args[-2], args[-1]
+    sides = {"baseline": (baseline, ThreadCpuTimer(), set()), "tree": (busbice, ThreadCpuTimer(), set())}
+    for rep in range(repeats + 1):  # the first round compiles (or loads) each side
+        for kernel, timer, digests in sides.values():
+            acc = acc0.copy()
+            motor[:] = 0
+            overflow[:, 0] = -1
+            with timer if rep else contextlib.nullcontext():
+                kernel.run_busbice_lanes_serial(acc, *args)
+            digests.add(zlib.crc32(acc.tobytes() + motor.tobytes() + overflow.tobytes()))
+    agree = len(sides["baseline"][2] | sides["tree"][2]) == 1
+    return sides["baseline"][1], sides["tree"][1], agree
+
+
+def empty_call_cost(connectome, dtype, kernel_module, calls=2000, repeats=15):
+    """Thread CPU seconds of one ``_lanes_blocks`` call with no blocks (blk_lo == blk_hi:
+    only the per-call set-up), called by address from a compiled loop as loop/fused.py does
+    (no Python dispatch in the figure); median over ``repeats`` batches of ``calls``."""
+    import numba as nb
+
+    from worminator.engine import Simulation, compile_network
+    from worminator.kernel_calls import address_of, call_none_at
+
+    @nb.njit
+    def call_many(n, address, args):
+        for _ in range(n):
+            call_none_at(address, args)
+
+    net = compile_network(connectome, kernel_module.BusbiceModel(dtype=dtype))
+    sim = Simulation(net, 2 * kernel_module.LANE_BLOCK)
+    with _captured_lane_calls() as captured:
+        sim.run(1, None, record=False)
+    acc, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, *rest = captured[0]
+    sum_dtype = np.int16 if kernel_module.sums_fit_int16(in_ptr, in_w) else acc.dtype
+    args = (0, 0, acc, np.arange(kernel_module.LANE_BLOCK, dtype=np.int64), threshold, can_fire, in_ptr, in_pre,
+            in_w.astype(sum_dtype), in_split, out_ptr, out_post, out_w.astype(sum_dtype), *rest)
+    address = address_of(kernel_module._lanes_blocks, args)
+    call_many(1, address, args)
+    timer = ThreadCpuTimer()
+    for _ in range(repeats):
+        with timer:
+            call_many(calls, address, args)
+    return timer.median / calls, timer.best / calls, timer.worst / calls
+
+
 def bench_reference(connectome, n_instances, n_ticks, repeats, p_touch, seed):
     """The per-cell Python reference timed like the engine: ``repeats`` calls of n_ticks
     ticks of n_instances instances, each on a fresh random schedule."""
@@ -275,6 +403,9 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-check", action="store_true", help="skip the exactness check")
     ap.add_argument("--json", type=Path, default=None, help="also write the figures here")
+    ap.add_argument("--baseline", default=None, metavar="REV",
+                    help="also time REV's lane kernel against this tree's (same inputs, one thread, CPU s) and the "
+                         "empty-call cost of both")
     args = ap.parse_args(argv)
 
     import numba
@@ -312,6 +443,31 @@ def main(argv=None) -> int:
                          args.seed + 1, state_ticks=args.ticks)
         r["work_per_instance_tick"] = work
         print(roofline_line(r, work, ceilings))
+    if args.baseline:
+        baseline = load_baseline_kernel(args.baseline)
+        from worminator.models import busbice
+
+        result["baseline"] = {"rev": args.baseline}
+        for dtype in (np.int32, np.int64):
+            old, new, same = lane_kernel_ab(connectome, dtype, baseline, args.instances, args.ticks, args.repeats,
+                                            args.p_touch, args.seed)
+            work = args.instances * args.ticks
+            name = np.dtype(dtype).name
+            print(f"lane kernel {name}, one thread, CPU s: {args.baseline} {work / old.median / 1e6:.2f} M "
+                  f"instance-ticks per CPU-s ({work / old.worst / 1e6:.2f}-{work / old.best / 1e6:.2f}), this tree "
+                  f"{work / new.median / 1e6:.2f} M ({work / new.worst / 1e6:.2f}-{work / new.best / 1e6:.2f}), "
+                  f"n={args.repeats} each, alternating; results identical: {'yes' if same else 'NO'}; "
+                  f"this tree is {ratio(old, new, same)}")
+            cost = {side: empty_call_cost(connectome, dtype, module)
+                    for side, module in (("baseline", baseline), ("tree", busbice))}
+            print(f"empty _lanes_blocks call {name} (by address, thread CPU, median of 15 x 2000): "
+                  f"{args.baseline} {cost['baseline'][0] * 1e6:.1f} us ({cost['baseline'][1] * 1e6:.1f}-"
+                  f"{cost['baseline'][2] * 1e6:.1f}), this tree {cost['tree'][0] * 1e6:.1f} us "
+                  f"({cost['tree'][1] * 1e6:.1f}-{cost['tree'][2] * 1e6:.1f})")
+            result["baseline"][name] = {"old_rate_per_cpu_s": work / old.median, "new_rate_per_cpu_s": work / new.median,
+                                        "identical": same, "empty_call_s": cost}
+            if not same:
+                return 1
     ref = bench_reference(connectome, args.reference_instances, args.reference_ticks, args.repeats, args.p_touch,
                           args.seed)
     result["reference"] = ref

@@ -339,13 +339,15 @@ def _bits(builder, mask):
     return builder.icmp_unsigned("!=", builder.and_(lanes, _BIT_OF_LANE), ir.Constant(lanes.type, [0] * LANE_BLOCK))
 
 
-def _pull(builder, start, fmask_a, pre_a, w_a, lo, hi):
+def _pull(builder, start, fmask_a, mty, pre_a, w_a, lo, hi):
     """start + sum over k in lo..hi-1 of w[k] in the lanes where pre[k] fired.
 
-    fmask_a (N, LANE_BLOCK) holds each cell's fired lanes as all-ones/zero elements of the
-    sum dtype: one AND per edge. Expanding the 64-bit masks per edge instead costs a
-    broadcast, AND and compare per register on AVX2 (no mask registers), which was most
-    of the kernel's time."""
+    fmask_a (N, LANE_BLOCK) holds each cell's fired lanes as all-ones/zero int8 elements
+    (mty), sign-extended to the sum dtype: one AND per edge. Expanding the 64-bit masks per
+    edge instead costs a broadcast, AND and compare per register on AVX2 (no mask
+    registers), which was most of the kernel's time. int8 rather than the sum dtype: the
+    rows a pull reads (64 B per in-edge, not 128 B in int16) then stay in L1 (397 cells:
+    25 KiB, not 50 KiB), and the widening costs less than the L2 traffic did."""
     vty = start.type
     slot = cgutils.alloca_once(builder, vty)  # promoted to registers by LLVM
     builder.store(start, slot)
@@ -353,7 +355,7 @@ def _pull(builder, start, fmask_a, pre_a, w_a, lo, hi):
         k = builder.add(lo, loop.index)
         j = builder.load(builder.gep(pre_a.data, [k]))
         w = builder.load(builder.gep(w_a.data, [k]))
-        m = _vload(builder, _row_ptr(builder, fmask_a, j, vty))
+        m = builder.sext(_vload(builder, _row_ptr(builder, fmask_a, j, mty)), vty)
         add = builder.and_(m, _splat(builder, w, vty))
         builder.store(builder.add(builder.load(slot), add), slot)
     return builder.load(slot)
@@ -399,7 +401,6 @@ def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, lo, sp
 
     def codegen(context, builder, sig, args):
         a_a = context.make_array(sig.args[0])(context, builder, args[0])
-        f_a = context.make_array(sig.args[1])(context, builder, args[1])
         m_a = context.make_array(sig.args[2])(context, builder, args[2])
         s_a = context.make_array(sig.args[3])(context, builder, args[3])
         pre_a = context.make_array(sig.args[5])(context, builder, args[5])
@@ -407,8 +408,9 @@ def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, lo, sp
         lo, split, hi, i, sync = args[7:12]
         sv = _lanes(context, sig.args[0].dtype)
         pv = _lanes(context, sig.args[3].dtype)
-        late = _pull(builder, _zeros(pv), m_a, pre_a, w_a, split, hi)
-        total = _pull(builder, late, m_a, pre_a, w_a, lo, split)
+        mty = _lanes(context, sig.args[2].dtype)
+        late = _pull(builder, _zeros(pv), m_a, mty, pre_a, w_a, split, hi)
+        total = _pull(builder, late, m_a, mty, pre_a, w_a, lo, split)
         kept = builder.select(sync, total, late)
         inp = builder.add(total, _vload(builder, _row_ptr(builder, s_a, i, pv)))
         on_a = context.make_array(sig.args[4])(context, builder, args[4])
@@ -417,7 +419,10 @@ def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, lo, sp
             kept, inp = builder.sext(kept, sv), builder.sext(inp, sv)
         p = _row_ptr(builder, a_a, i, sv)
         old = _vload(builder, p)
-        fi = _bits(builder, builder.load(builder.gep(f_a.data, [i])))
+        # the fired lanes from this cell's int8 all-ones row, widened to the state's
+        # width: a sign-extending load per register, where expanding the 64-bit mask
+        # (chunk broadcast, AND, compare, then widening) took three times the instructions
+        fi = builder.icmp_signed("<", builder.sext(_vload(builder, _row_ptr(builder, m_a, i, mty)), sv), _zeros(sv))
         # fired lanes are active ones (see _lanes_threshold); idle lanes add nothing
         # (inp & 0) and so store back their old value: a plain store, where a select
         # against the loaded row becomes a masked store (vpmaskmov: microcoded on AMD,
@@ -663,17 +668,16 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
     # Scratch allocated once per call, not per block: a one-tick call (the closed loop)
     # would otherwise spend more on allocating and zeroing than on the tick. The closed
     # loop pays this set-up once per period per thread, so only what is read before it is
-    # written is zeroed: every tick leaves stim, electrode and marked as it found them
+    # written is zeroed: every tick leaves stim and electrode as it found them
     # (zero); fired and fmask are written for every cell by the threshold pass before the
     # pull reads them, totals by _lanes_sum, padded and cols by the block copy.
     fired = np.empty(n_cells, dtype=np.int64)  # lane bits
-    fmask = np.empty((n_cells, LANE_BLOCK), dtype=in_w.dtype)  # the same lanes, all-ones elements (see _pull)
+    fmask = np.empty((n_cells, LANE_BLOCK), dtype=np.int8)  # the same lanes, all-ones elements (see _pull)
     order = update_order(in_ptr, in_split)
     electrode = np.zeros(n_cells, dtype=np.int64)  # lane bits of electrode-fired cells
     stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
     totals = np.empty((2, LANE_BLOCK), dtype=np.int64)
-    marked = np.zeros(n_cells, dtype=np.bool_)
-    union = np.empty(n_cells, dtype=np.int64)
+    union = np.empty(n_cells + 1, dtype=np.int64)  # see _join
     # One tick runs on the state in place (rows of the view are strided); several ticks run
     # on a contiguous copy of the block, which stays in cache from tick to tick (the
     # strided rows, 8 B x n_inst apart, would collide in the cache's sets).
@@ -689,7 +693,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active,
                          shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
                          clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired,
-                         electrode, stim, totals, marked, union, fmask, order)
+                         electrode, stim, totals, union, fmask, order)
         else:
             # the block's state columns; padding lanes (of a last, partial block) stay
             # inactive and zero
@@ -704,27 +708,28 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr,
                          shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                          clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode,
-                         stim, totals, marked, union, fmask, order)
+                         stim, totals, union, fmask, order)
             for i in range(n_cells):
                 for l in range(n_lanes):
                     accT[i, cols[l]] = padded[i, l]
 
 
 @nb.njit(cache=True, inline="always")
-def _add_once(s, marked, cells, n):
-    """Append cell s to cells[:n] unless it is marked (then mark it); the new length."""
-    if marked[s]:
-        return n
-    marked[s] = True
+def _join(bits, cells, n, s, lanes):
+    """bits[s] |= lanes; s appended to cells[:n] if that made bits[s] non-zero (cells
+    needs a slot past the last member: written always, kept only then); the new length."""
+    old = bits[s]
+    new = old | lanes
+    bits[s] = new
     cells[n] = s
-    return n + 1
+    return n + ((old == 0) & (new != 0))
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                  out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
                  inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
-                 rec_fired, motor, overflow, fired, electrode, stim, totals, marked, union, fmask, order):
+                 rec_fired, motor, overflow, fired, electrode, stim, totals, union, fmask, order):
     """Every tick of one block: ``a`` (N, LANE_BLOCK) is its state (a view of the batch's
     or a padded copy); lanes n_lanes.. are padding."""
     n_cells = a.shape[0]
@@ -769,23 +774,20 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
             return
         # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
         #    then one masked push of its out-weights
+        # Per event an OR of its lanes into the cell's bits; a cell joins the union when its
+        # bits first become non-zero, appended without a branch (a membership test and
+        # branch per event cost ~19 ns per event; a scan of every cell after, the next
+        # version, ~10% of the tick). Each cell joins at most once: union has room for
+        # every cell and the one slot written past the last.
         n_union = 0
         for k in range(shared_ptr[t], shared_ptr[t + 1]):
-            s = shared_cell[k]
-            n_union = _add_once(s, marked, union, n_union)
-            electrode[s] = act
+            n_union = _join(electrode, union, n_union, shared_cell[k], act)
         if use_inst:
-            # per event only an OR of its lane bit; the cells this adds to the union are
-            # found by one scan after (a membership test per event, a branch and stores on
-            # scratch the next event may read, cost ~19 ns per event, ~40% of the tick)
             q0 = t * n_inst + b0
             for l in range(n_lanes):
                 bit = ((act >> l) & 1) << l
                 for k in range(inst_ptr[q0 + l], inst_ptr[q0 + l + 1]):
-                    electrode[inst_cell[k]] |= bit
-            for s in range(n_cells):
-                if electrode[s] != 0:
-                    n_union = _add_once(s, marked, union, n_union)
+                    n_union = _join(electrode, union, n_union, inst_cell[k], bit)
         for u in range(n_union):
             s = union[u]
             _lanes_push(stim, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
@@ -795,7 +797,6 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
             _lanes_update(a, fired, fmask, stim, on_lanes, in_pre, in_w, in_ptr[i], in_split[i], in_ptr[i + 1], i, synchronous)
         for u in range(n_union):
             s = union[u]
-            marked[s] = False
             electrode[s] = 0
             _lanes_clear(stim, out_post, out_ptr[s], out_ptr[s + 1])
         for k in range(clamp_cell.shape[0]):
