@@ -49,6 +49,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _brian2_busbice import busbice_groups  # noqa: E402
 from _common import Timer, load_after, machine_line, ratio  # noqa: E402
 
 MODES = ("numpy", "cython")
@@ -84,38 +85,17 @@ class Brian2Loop:
         self.seed = config.seed
         self.dt_s = dt_s = world.scanner.period_s
         n, B = network.n_cells, config.n_robots
-        params = network.populations[0].params
         dt = dt_s * b2.second
-        cells = b2.NeuronGroup(B * n, "v : 1\nthr : 1 (constant)\ncan_fire : boolean (constant)",
-                               threshold="can_fire and abs(v) > thr", reset="v = 0", dt=dt, name="cells")
-        cells.thr = np.tile(params["threshold"].astype(np.float64), B)
-        cells.can_fire = np.tile(params["can_fire"], B)
-        syn = b2.Synapses(cells, cells, "w : 1", on_pre="v_post += w", dt=dt, name="synapses")
-        offset = np.repeat(np.arange(B) * n, network.n_edges)
-        syn.connect(i=np.tile(network.pre, B) + offset, j=np.tile(network.post, B) + offset)
-        syn.w = np.tile(network.weight.astype(np.float64), B)
         # electrodes: one cell per (robot, outcome); its synapses are the out-edges of the
         # outcome's neurons (a neuron named once per set, as the engine counts it)
         sets = [np.array([network.index[c] for c in names if c in network.index], np.int64)
                 for names in world.sensor_map.outcome_neurons]
         K = self.n_outcomes = len(sets)
-        src, dst, wts = [], [], []
-        for k, members in enumerate(sets):
-            for s in members:
-                row = slice(network.indptr[s], network.indptr[s + 1])
-                src.append(np.full(row.stop - row.start, k))
-                dst.append(network.post[row])
-                wts.append(network.weight[row])
-        src, dst, wts = (np.concatenate(x) for x in (src, dst, wts))
-        electrodes = b2.NeuronGroup(B * K, "on : boolean", threshold="on", reset="", dt=dt, name="electrodes")
-        stim = b2.Synapses(electrodes, cells, "w : 1", on_pre="v_post += w", dt=dt, name="stimulation")
-        robot = np.repeat(np.arange(B), src.size)
-        stim.connect(i=robot * K + np.tile(src, B), j=robot * n + np.tile(dst, B))
-        stim.w = np.tile(wts.astype(np.float64), B)
-        # order within the step: thresholds (cells and electrodes), electrode input, reset,
-        # then the recurrent synapses: fired cells get only what the fired set delivers
-        stim.pre.when, stim.pre.order = "thresholds", 1
-        cells.resetter["spike"].when, cells.resetter["spike"].order = "thresholds", 2
+        # busbice's synchronous rule in Brian2 (_brian2_busbice: the groups and their order
+        # in the step, shared with learn_generation.py)
+        cells, syn, electrodes, stim, stim_edge = busbice_groups(b2, network, B, sets, dt)
+        syn.w = np.tile(network.weight.astype(np.float64), B)
+        stim.w = np.tile(network.weight[stim_edge].astype(np.float64), B)
 
         # the arrays Brian2's runtime code works on (no copies through the group's views)
         self.v = cells.variables["v"].get_value()

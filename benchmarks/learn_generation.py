@@ -54,6 +54,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _brian2_busbice import busbice_groups  # noqa: E402
 from _common import Timer, load_after, machine_line, ratio  # noqa: E402
 
 MODES = ("numpy", "cython")
@@ -108,36 +109,13 @@ class Brian2Candidate:
         self.network = net
         # the engine's CSR is the connectome's edges sorted by (pre, post)
         self.csr = np.lexsort((connectome.post, connectome.pre))
-        n = net.n_cells
-        params = net.populations[0].params
         dt = dt_s * b2.second
-        cells = b2.NeuronGroup(S * n, "v : 1\nthr : 1 (constant)\ncan_fire : boolean (constant)",
-                               threshold="can_fire and abs(v) > thr", reset="v = 0", dt=dt, name="cells")
-        cells.thr = np.tile(params["threshold"].astype(np.float64), S)
-        cells.can_fire = np.tile(params["can_fire"], S)
-        syn = b2.Synapses(cells, cells, "w : 1", on_pre="v_post += w", dt=dt, name="synapses")
-        offset = np.repeat(np.arange(S) * n, net.n_edges)
-        syn.connect(i=np.tile(net.pre, S) + offset, j=np.tile(net.post, S) + offset)
         smap = world.sensor_map
         sets = [np.unique([net.index[c] for c in smap.fire_set_neurons(k) if c in net.index]).astype(np.int64)
                 for k in range(smap.n_fire_sets)]
         K = len(sets)
-        src, dst, edge = [], [], []
-        for k, members in enumerate(sets):
-            for s in members:
-                row = np.arange(net.indptr[s], net.indptr[s + 1])
-                src.append(np.full(row.size, k))
-                dst.append(net.post[row])
-                edge.append(row)
-        src, dst, self.stim_edge = (np.concatenate(x).astype(np.int64) for x in (src, dst, edge))
-        electrodes = b2.NeuronGroup(S * K, "on : boolean", threshold="on", reset="", dt=dt, name="electrodes")
-        stim = b2.Synapses(electrodes, cells, "w : 1", on_pre="v_post += w", dt=dt, name="stimulation")
-        robot = np.repeat(np.arange(S), src.size)
-        stim.connect(i=robot * K + np.tile(src, S), j=robot * n + np.tile(dst, S))
-        # thresholds, then electrode input to cells that did not fire, then the reset, then
-        # the recurrent synapses (closed_loop.py's order: busbice's synchronous rule)
-        stim.pre.when, stim.pre.order = "thresholds", 1
-        cells.resetter["spike"].when, cells.resetter["spike"].order = "thresholds", 2
+        n = net.n_cells
+        cells, syn, electrodes, stim, self.stim_edge = busbice_groups(b2, net, S, sets, dt)
         self.syn, self.stim = syn, stim
         self.v = cells.variables["v"].get_value()
         switch = electrodes.variables["on"].get_value()
