@@ -351,7 +351,10 @@ def empty_call_cost(connectome, dtype, kernel_module, calls=2000, repeats=15):
         for _ in range(n):
             call_none_at(address, args)
 
-    net = compile_network(connectome, kernel_module.BusbiceModel(dtype=dtype))
+    from worminator.models.busbice import BusbiceModel
+
+    # the network from this tree's model (the registered one): only the kernel differs
+    net = compile_network(connectome, BusbiceModel(dtype=dtype))
     sim = Simulation(net, 2 * kernel_module.LANE_BLOCK)
     with _captured_lane_calls() as captured:
         sim.run(1, None, record=False)
