@@ -28,6 +28,10 @@ Agreement, bounds stated before measuring:
 Timing as lif_vs_brian2.py: our whole ``Simulation.run`` after a warm-up call; Brian2's
 runtime cython mode (``net.run`` from a stored state) and cpp_standalone (its own measurement
 of the main loop, 1 thread and all cores), ``--repeats`` runs each side, medians (min-max).
+Beside each wall ratio a CPU ratio: ours and Brian2's runtime modes this process's CPU time
+(all threads), standalone's main-loop time without OpenMP (itself std::clock() CPU time) and
+the program's CPU time with it. On a shared, loaded host, where our wall time is mostly
+waiting for a core while Brian2 standalone's "run" time is CPU time, read the CPU ratio.
 The target verdict: ours at least 10x Brian2's best mode at B = 64 and 1024, 3x at B = 1.
 On a shared machine measure short (``--ticks``) and say so; hh runs ``--hh-ticks`` of
 0.025 ms and ``--hh-batches``. Needs ``.venv-bench`` (``bash benchmarks/setup_env.sh``):
@@ -41,6 +45,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import shutil
 import sys
 import tempfile
@@ -208,7 +213,7 @@ def run_brian2(model, mode, network, n_instances, n_ticks, events, repeats, work
     else:
         b2.prefs.codegen.target = mode
     b2.defaultclock.dt = dt_s * b2.second
-    timer, counts = Timer(), []
+    timer, cpu, counts = Timer(), Timer(), []
     try:
         t0 = time.perf_counter()
         net, spikes, state = BUILDERS[model](b2, network, n_instances, events, dt_s, record)
@@ -219,8 +224,14 @@ def run_brian2(model, mode, network, n_instances, n_ticks, events, repeats, work
             b2.device.build(directory=workdir, compile=True, run=False, clean=True)
             build = time.perf_counter() - t0
             for _ in range(repeats):
+                c0 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 b2.device.run(directory=workdir, with_output=False, run_args=[])
+                c1 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 timer.samples.append(float(b2.device._last_run_time))
+                # as lif_vs_brian2.py: the main-loop time is std::clock() (CPU) without OpenMP;
+                # with it, the whole program's CPU time (start-up included: an upper bound)
+                cpu.samples.append(float(b2.device._last_run_time) if threads == 0 else
+                                   c1.ru_utime + c1.ru_stime - c0.ru_utime - c0.ru_stime)
                 counts.append(_counts(spikes, network, n_instances))
         else:
             setup = time.perf_counter() - t0
@@ -230,8 +241,10 @@ def run_brian2(model, mode, network, n_instances, n_ticks, events, repeats, work
             net.store("start")
             for _ in range(repeats):
                 net.restore("start")
+                c0 = time.process_time()
                 with timer:
                     net.run(n_ticks * dt_s * b2.second, namespace={})
+                cpu.samples.append(time.process_time() - c0)
                 counts.append(_counts(spikes, network, n_instances))
         trace = None if state is None else np.asarray(state.v[0], np.float64)
     finally:
@@ -239,27 +252,28 @@ def run_brian2(model, mode, network, n_instances, n_ticks, events, repeats, work
             b2.device.reinit()
             b2.device.activate()
             b2.set_device("runtime")
-    return counts, trace, {"setup_s": setup, "build_s": build, "timer": timer}
+    return counts, trace, {"setup_s": setup, "build_s": build, "timer": timer, "cpu": cpu}
 
 
 def run_ours(network, n_instances, n_ticks, events, repeats, record):
     from worminator.engine import Schedule, Simulation
 
     tick, cell, inst = events
-    timer, counts, trace = Timer(), None, None
+    timer, cpu, counts, trace = Timer(), Timer(), None, None
     for r in range(repeats + 1):  # the first call warms up (loads or compiles the kernel)
         sim = Simulation(network, n_instances)
         schedule = Schedule(tick, cell, inst)
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         sim.run(n_ticks, schedule, record=False)
         if r:
             timer.samples.append(time.perf_counter() - t0)
+            cpu.samples.append(time.process_time() - c0)  # all threads of this process
         counts = sim.spike_count.copy()
     if record is not None:  # an untimed run recording one cell's v, instance 0
         sim = Simulation(network, n_instances)
         sim.record(network.cells[record])
         trace = sim.run(n_ticks, Schedule(tick, cell, inst)).state[:, 0, 0].astype(np.float64)
-    return counts, trace, timer
+    return counts, trace, timer, cpu
 
 
 def agree(model, ours, theirs, our_trace, their_trace):
@@ -370,9 +384,10 @@ def main(argv=None) -> int:
                   f"{network.dt_s * 1e3:g} ms")
             for B in batches:
                 events = lifb.electrode_events(network, B, n_ticks, args.p_stim, args.p_touch, args.seed)
-                ours, our_trace, timer = run_ours(network, B, n_ticks, events, args.repeats, record)
-                print(f"{model} B={B:5d}  worminator {timer.seconds()}")
-                row = {"model": model, "batch": B, "ticks": n_ticks, "ours_median_s": timer.median, "brian2": {}}
+                ours, our_trace, timer, our_cpu = run_ours(network, B, n_ticks, events, args.repeats, record)
+                print(f"{model} B={B:5d}  worminator {timer.seconds()}; CPU {our_cpu.median:.4g} s median")
+                row = {"model": model, "batch": B, "ticks": n_ticks, "ours_median_s": timer.median,
+                       "ours_cpu_median_s": our_cpu.median, "brian2": {}}
                 best = None
                 for mode in args.modes:
                     for threads in (args.standalone_threads if mode == "cpp_standalone" else [None]):
@@ -383,12 +398,16 @@ def main(argv=None) -> int:
                                                       0 if threads == 1 else threads, record)
                         checks = [agree(model, ours, c, our_trace, trace) for c in counts]
                         ok = all(c[0] for c in checks)
-                        theirs = t.pop("timer")
+                        theirs, their_cpu = t.pop("timer"), t.pop("cpu")
+                        cpu_ratio = (f"{their_cpu.median / our_cpu.median:.1f}x (CPU {their_cpu.median:.4g} s)"
+                                     if ok else "no ratio")
                         print(f"{model} B={B:5d}  brian2 {label:18s} {theirs.seconds()} (build {t['build_s']:.1f} s); "
                               f"{checks[-1][1]}; {'within bounds' if ok else 'NOT within bounds'}; ours is "
-                              f"{ratio(theirs, timer, ok)} faster")
+                              f"{ratio(theirs, timer, ok)} faster; CPU ratio {cpu_ratio}")
                         row["brian2"][label] = {"median_s": theirs.median, "agree": ok, "detail": checks[-1][1],
-                                                "ratio": theirs.median / timer.median if ok else None}
+                                                "ratio": theirs.median / timer.median if ok else None,
+                                                "cpu_median_s": their_cpu.median,
+                                                "cpu_ratio": their_cpu.median / our_cpu.median if ok else None}
                         if best is None or theirs.median < best[1].median:
                             best = (label, theirs, ok)
                 if best is not None:
