@@ -50,13 +50,13 @@ from worminator.models.busbice import _lanes_blocks, _run_busbice_range, n_lane_
 #: the same for 1 brain as for 64).
 PER_INSTANCE_MAX = 8
 
-#: at least this fraction of a slice's brains ticking: the lane kernel runs on the slice's
-#: state in place with the idle lanes masked, rather than on the ticking brains gathered
-#: into a block of their own (:func:`run_periods`: from a robot-major copy of the slice's
-#: state, so a brain's gather reads one contiguous row). Measured at 1024 robots (phase
-#: split, benchmarks/closed_loop.py --phases): in place, every lane of the slice costs
-#: about what a gathered ticking brain costs, gathering included, plus the switch of the
-#: slice's state between the two layouts (a full transposition each way).
+#: at least this fraction of a slice's brains ticking, while the slice's state is still
+#: cells-major (no period of this call has gathered brains yet): the lane kernel runs on
+#: the slice's state in place with the idle lanes masked. Else the ticking brains are
+#: gathered into a block of their own from a robot-major copy of the slice's state, and
+#: stay so for the rest of the call (:func:`run_periods`): moving the state back would
+#: cost a transposition of the whole slice, and once robots have drifted apart few periods
+#: tick this many (13% of the periods at 1024 robots after 10 minutes of the paper's set-up).
 IN_PLACE_MIN_FRACTION = 0.35
 
 #: slices of fewer robots than this tick every brain with the per-instance kernel: the lane
@@ -112,18 +112,32 @@ def _first_fault(overflow, n_rows):
 
 @njit(cache=True, nogil=True, boundscheck=False, inline="always")
 def _load_rows(accT, lo, own):
-    """own[k, i] = accT[i, lo + k]: the slice's state, robot-major. own: (b, N)."""
-    for i in range(accT.shape[0]):
+    """own[k, i] = accT[i, lo + k]: the slice's state, robot-major. own: (b, N). In tiles
+    of 8 cells (one cache line of an own row written whole, 8 accT rows read as streams)."""
+    n_cells = accT.shape[0]
+    for i0 in range(0, n_cells, 8):
+        i1 = min(i0 + 8, n_cells)
         for k in range(own.shape[0]):
-            own[k, i] = accT[i, lo + k]
+            for i in range(i0, i1):
+                own[k, i] = accT[i, lo + k]
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _odd_lines(n):
+    """n rounded up to an odd number of 8-element (64-byte int64) cache lines."""
+    lines = (n + 7) // 8
+    return 8 * (lines + 1 - lines % 2)
 
 
 @njit(cache=True, nogil=True, boundscheck=False, inline="always")
 def _store_rows(own, accT, lo):
-    """accT[i, lo + k] = own[k, i]: the inverse of :func:`_load_rows`."""
-    for i in range(accT.shape[0]):
+    """accT[i, lo + k] = own[k, i]: the inverse of :func:`_load_rows` (the same tiles)."""
+    n_cells = accT.shape[0]
+    for i0 in range(0, n_cells, 8):
+        i1 = min(i0 + 8, n_cells)
         for k in range(own.shape[0]):
-            accT[i, lo + k] = own[k, i]
+            for i in range(i0, i1):
+                accT[i, lo + k] = own[k, i]
 
 
 def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
@@ -202,8 +216,12 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     # independent), so where the state lives changes no result.
     n_cells = accT.shape[0]
     own = np.empty((b, n_cells), accT.dtype)
-    work = np.empty((n_cells, b), accT.dtype)
-    in_acc = True  # accT holds the slice's current state (else own does)
+    # the gathered block's rows: an odd number of cache lines apart (a row stride of a
+    # multiple of 4 KiB, b = 512 int64 lanes, put every row of a column in one L1 set)
+    work_flat = np.empty(n_cells * (_odd_lines(b) + 8), accT.dtype)
+    in_acc = True  # accT holds the slice's current state (else own does, to the call's end)
+    # a slice under LANES_MIN_SLICE robots has no lane kernel (Periods passes NO_CALL for it)
+    has_lane_kernel = calls[3] != NO_CALL
     fault[0] = -1
     for p in range(n_periods):
         # 1. sense
@@ -219,7 +237,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 lanes[n_act] = lo + k
                 choice[n_act] = fire_choice[k]
                 n_act += 1
-        if 0 < n_act and (n_act < PER_INSTANCE_MAX or calls[3][1] == NO_CALL[1]):
+        if 0 < n_act and (n_act < PER_INSTANCE_MAX or not has_lane_kernel):
             for q in range(n_act):
                 r = lanes[q]
                 k = r - lo
@@ -248,11 +266,8 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             # active) and put back after. One call site for both, with arguments of the same
             # types (strided 'A' views of the state and the mask): the lane kernel compiles
             # once, and its inlined call is lowered once, not twice.
-            in_place = n_act >= IN_PLACE_MIN_FRACTION * b
+            in_place = in_acc and n_act >= IN_PLACE_MIN_FRACTION * b
             if in_place:
-                if not in_acc:
-                    _store_rows(own, accT, lo)
-                    in_acc = True
                 for k in range(b):
                     mask[0, k] = tk[k]
                 n_lanes = b
@@ -262,6 +277,8 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 if in_acc:
                     _load_rows(accT, lo, own)
                     in_acc = False
+                stride = _odd_lines(n_act)
+                work = work_flat[:n_cells * stride].reshape((n_cells, stride))
                 for q in range(n_act):
                     k = lanes[q] - lo
                     for i in range(n_cells):
