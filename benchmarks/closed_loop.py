@@ -36,11 +36,23 @@ the benchmark environment (``bash benchmarks/setup_env.sh``):
 
     .venv-bench/bin/python benchmarks/closed_loop.py [--quick] [--robots 1 64] [--repeats 5]
     python benchmarks/closed_loop.py --targets-only     # the targets alone (any environment)
+    python benchmarks/closed_loop.py --targets-only --against REV [--repeats 3]
+
+``--against REV``: the 1024-robot target, this tree and commit REV (a git worktree under
+/tmp, as ``sensor_overhead.py`` makes) side by side: fresh processes, alternating old and
+new, the same repeats each; wall and process-CPU robot-ticks/s, medians (min-max), and
+the ratio only where both trees gave the same poses (a digest of every robot's pose at
+every tick).
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
+import os
+import statistics
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -211,6 +223,62 @@ def time_brian2(brian: Brian2Loop, traj, repeats: int) -> tuple[Timer, bool]:
     return timer, agree
 
 
+def target_runs() -> dict:
+    """The 1024-robot target's two runs in this process: {label: {wall_s, cpu_s, work,
+    ticked, digest}} (CPU: the process's, all threads)."""
+    import numpy as np
+
+    from worminator.loop import ClosedLoop
+
+    loop = ClosedLoop(loop_config(1024, 600.0, order="file", motor_map="busbice"))
+    loop.run(2.0)
+    loop.reset()
+    out = {}
+    for label in ("first 10 minutes", "next 10 minutes"):
+        t0, c0 = time.perf_counter(), time.process_time()
+        traj = loop.run(600.0)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        h = hashlib.sha256()
+        for a in (traj.x_m, traj.y_m, traj.heading_rad):
+            h.update(np.ascontiguousarray(a).tobytes())
+        out[label] = {"wall_s": wall, "cpu_s": cpu, "work": 1024 * traj.n_ticks, "ticked": float(traj.ticked.mean()),
+                      "digest": h.hexdigest()[:16]}
+    return out
+
+
+def targets_against(rev: str, repeats: int) -> None:
+    """The 1024-robot target, commit ``rev`` and this tree side by side (see the module doc)."""
+    from sensor_overhead import REPO, worktree
+
+    trees = {"old": worktree(rev) / "src", "new": REPO / "src"}
+    runs: dict = {"old": [], "new": []}
+    for _ in range(repeats):
+        for side in ("old", "new"):  # alternating, so both meet the same load
+            env = dict(os.environ, PYTHONPATH=str(trees[side]))
+            done = subprocess.run([sys.executable, __file__, "--targets-json"], env=env, capture_output=True,
+                                  text=True)
+            if done.returncode != 0:
+                sys.exit(f"the {side} tree's run failed:\n{done.stderr[-4000:]}")
+            runs[side].append(json.loads(done.stdout.strip().splitlines()[-1]))
+    print(f"# 1024 robots, paper's set-up: {rev} (old) against this tree (new), {repeats} runs each, alternating; "
+          "robot-ticks/s median (min-max), wall and per CPU-second of the process")
+    for label in ("first 10 minutes", "next 10 minutes"):
+        rates = {}
+        for side in ("old", "new"):
+            rs = [r[label] for r in runs[side]]
+            wall = sorted(r["work"] / r["wall_s"] for r in rs)
+            cpu = sorted(r["work"] / r["cpu_s"] for r in rs)
+            rates[side] = (statistics.median(wall), statistics.median(cpu))
+            print(f"{label}, {side}: {rates[side][0]:,.0f} ({wall[0]:,.0f}-{wall[-1]:,.0f}) wall; "
+                  f"{rates[side][1]:,.0f} ({cpu[0]:,.0f}-{cpu[-1]:,.0f}) per CPU-s; {rs[0]['ticked']:.0%} tick")
+        digests = {r[label]["digest"] for side in runs for r in runs[side]}
+        if len(digests) != 1:
+            print(f"{label}: the trees' poses DIFFER: no ratio")
+            continue
+        print(f"{label}: new/old {rates['new'][0] / rates['old'][0]:.2f}x wall, "
+              f"{rates['new'][1] / rates['old'][1]:.2f}x per CPU-s (same poses in every run)")
+
+
 def project_targets() -> None:
     """Worminator alone: the paper's set-up at 1024 robots over whole 10-minute runs, and
     one robot-hour (no peer can run this loop: brains pause during motor programs)."""
@@ -238,14 +306,25 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--robots", type=int, nargs="+", default=list(DURATION_S))
     ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
-    ap.add_argument("--repeats", type=int, default=5, help="timed runs per side (default 5)")
+    ap.add_argument("--repeats", type=int, help="timed runs per side (default 5; 3 with --quick or --against)")
     ap.add_argument("--check-ticks", type=int, default=50, help="ticks compared accumulator by accumulator")
     ap.add_argument("--quick", action="store_true", help="3 repeats, shorter runs, no target runs")
+    ap.add_argument("--against", metavar="REV", help="with --targets-only: the 1024-robot target, commit REV "
+                    "and this tree side by side (--repeats runs each)")
+    ap.add_argument("--targets-json", action="store_true", help=argparse.SUPPRESS)  # --against's child
     ap.add_argument("--targets-only", action="store_true",
                     help="only the project's targets (Worminator alone, no Brian2 needed): runs in any "
                          "environment, also with PYTHONPATH=<an older tree>/src for a side-by-side")
     args = ap.parse_args(argv)
-    repeats = 3 if args.quick else args.repeats
+    repeats = args.repeats or (3 if args.quick or args.against else 5)
+    if args.targets_json:
+        print(json.dumps(target_runs()))
+        return 0
+    if args.targets_only and args.against:
+        print("# " + machine_line())
+        targets_against(args.against, repeats)
+        print(load_after())
+        return 0
     if args.targets_only:
         print("# " + machine_line())
         project_targets()
