@@ -66,8 +66,9 @@ def test_every_registered_model_runs_the_compiled_loop_as_stepping(name):
 
 @pytest.mark.parametrize("name", ["lif", "izhikevich"])
 def test_two_threads_of_robots_with_the_lane_kernels(name):
-    # 130 robots: two slices of 65 (two threads where numba has them); lif takes its lane kernel
-    cfg = LoopConfig(n_robots=130, duration_s=1.0, seed=5, model=name, random_initial_state=True)
+    # 130 robots: two slices (two threads where numba has them); lif takes its lane kernel in
+    # periods where many brains tick and its per-instance one where few do (busy robots)
+    cfg = LoopConfig(n_robots=130, duration_s=2.0, seed=5, model=name, random_initial_state=True)
     _assert_same(*_both(cfg))
 
 

@@ -379,7 +379,9 @@ class Simulation:
                 p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
                 self.network.indptr, self.network.post, self.network.weight)
         middle = (np.zeros(0, np.int64), empty3(np.float64), empty3(np.bool_), counts, self._left, self._right)
-        return PeriodCall(kernel, head, middle)
+        # the two are bit-identical (tests/engine: lif kernels exact); the per-instance one
+        # skips idle instances, the lane one computes their lanes too
+        return PeriodCall(kernel, head, middle, _run_lif_range if lanes else None)
 
     @property
     def has_period_call(self) -> bool:

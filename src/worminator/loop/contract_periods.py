@@ -43,6 +43,13 @@ from worminator.loop.trajectory import ACTION_CODE
 #: period of hh at 0.025 ms is 8000 ticks)
 CHUNK_TICKS = 256
 
+#: fewer than this fraction of a slice's brains ticking in a period: the brain's ``sparse``
+#: kernel (if it has one; its cost follows the ticking brains, a lane kernel's every lane)
+SPARSE_MAX_FRACTION = 1 / 3
+
+#: the (address, tag) passed for a callee that is not called
+NO_CALL = (0, 0)
+
 _NONE, _DRIVE = ACTION_CODE["none"], ACTION_CODE["drive"]
 
 
@@ -107,8 +114,9 @@ def run_contract_periods(n_periods, t0, lo, substeps, physics_dt, steps, head, m
 
     head, middle: the brain's :class:`~worminator.models.base.PeriodCall` arguments for the
     slice; the other arguments as :func:`worminator.loop.fused.run_periods` takes them, with
-    ``scratch`` from :func:`make_scratch`. calls: (sense, act, brain) addresses
-    (:func:`kernel_calls.address_of`, made by :class:`ContractPeriods`).
+    ``scratch`` from :func:`make_scratch`. calls: (sense, act, brain, the brain's sparse
+    kernel or NO_CALL) addresses (:func:`kernel_calls.address_of`, made by
+    :class:`ContractPeriods`).
     """
     (buf, tk, no, lf, rf, zeros, inst_ptr, inst_cell, no_inst, no_cell, sh1, sh_chunk, sh_rest, m1, m_chunk, m_rest,
      a1, a_chunk, a_rest) = scratch
@@ -132,20 +140,26 @@ def run_contract_periods(n_periods, t0, lo, substeps, physics_dt, steps, head, m
             tk[k] = not busy[k]
         call_none_at(calls[0], (tk, buf) + as_args(sense_state))
         # 2. the brains of the robots that sensed: the electrode set at the first tick
+        n_act = 0
+        for k in range(b):
+            n_act += tk[k]
+        brain = calls[2]
+        if calls[3][1] != NO_CALL[1] and n_act < SPARSE_MAX_FRACTION * b:
+            brain = calls[3]
         _set_active(a1, tk)
         chosen_sets_csr(fire_ptr, fire_cells, fire_choice, inst_ptr, inst_cell)
-        call_none_at(calls[2], head + (sh1, no_cell, inst_ptr, inst_cell) + middle + (m1, a1))
+        call_none_at(brain, head + (sh1, no_cell, inst_ptr, inst_cell) + middle + (m1, a1))
         for k in range(b):
             lf[k] = m1[0, k, 0]
             rf[k] = m1[0, k, 1]
         if n_full > 0:
             _set_active(a_chunk, tk)
             for _ in range(n_full):
-                call_none_at(calls[2], head + (sh_chunk, no_cell, no_inst, no_cell) + middle + (m_chunk, a_chunk))
+                call_none_at(brain, head + (sh_chunk, no_cell, no_inst, no_cell) + middle + (m_chunk, a_chunk))
                 _add_motor(m_chunk, lf, rf)
         if m_rest.shape[0] > 0:
             _set_active(a_rest, tk)
-            call_none_at(calls[2], head + (sh_rest, no_cell, no_inst, no_cell) + middle + (m_rest, a_rest))
+            call_none_at(brain, head + (sh_rest, no_cell, no_inst, no_cell) + middle + (m_rest, a_rest))
             _add_motor(m_rest, lf, rf)
         # 3. motor programs and physics
         call_none_at(calls[1], (lf, rf, tk, no, True, physics_dt) + as_args(act_state))
@@ -198,17 +212,19 @@ class ContractPeriods:
         self._calls: dict = {}
 
     def callees(self, physics_dt, brain, sense_state, act_state, scratch) -> list:
-        """[(kernel, args)] of the (sense, act, brain) calls, as Python values."""
+        """[(kernel, args)] of the (sense, act, brain, sparse brain) calls, as Python values;
+        (None, None) for a brain without a sparse kernel."""
         tk, buf, lf, rf, no = scratch[1], scratch[0], scratch[3], scratch[4], scratch[2]
+        args = brain_args(brain, scratch)
         return [(self.sense, (tk, buf, *sense_state)), (self.act, (lf, rf, tk, no, True, physics_dt, *act_state)),
-                (brain.kernel, brain_args(brain, scratch))]
+                (brain.kernel, args), (None, None) if brain.sparse is None else (brain.sparse, args)]
 
     def __call__(self, n_periods, t0, lo, substeps, physics_dt, steps, brain, sense_state, act_state, fire_ptr,
                  fire_cells, touch, out, scratch, sensed):
-        key = (brain.kernel, _types_key((physics_dt, brain.head, brain.middle, sense_state, act_state, scratch)))
+        key = (brain.kernel, brain.sparse, _types_key((physics_dt, brain.head, brain.middle, sense_state, act_state, scratch)))
         calls = self._calls.get(key)
         if calls is None:
-            calls = self._calls[key] = tuple(address_of(k, a) for k, a in
+            calls = self._calls[key] = tuple(NO_CALL if k is None else address_of(k, a) for k, a in
                                              self.callees(physics_dt, brain, sense_state, act_state, scratch))
         return self.kernel(n_periods, t0, lo, substeps, physics_dt, steps, brain.head, brain.middle, sense_state,
                            act_state, fire_ptr, fire_cells, touch, out, scratch, sensed, calls)

@@ -473,12 +473,13 @@ class ClosedLoop:
         callees = periods.callees(physics_dt, brain, sense_state, act_state, scratch)
         if not kernel_cache.is_cold([periods.kernel]):
             return
-        loop_args = (*args[:6], brain.head, brain.middle, *args[7:], ((0, 1),) * 3)
+        loop_args = (*args[:6], brain.head, brain.middle, *args[7:], ((0, 1),) * 4)
         child = kernel_cache.compile_in_child([(periods.kernel, loop_args)])
         if child is None:
             return
         for kernel, kernel_args in callees:
-            address_of(kernel, kernel_args)
+            if kernel is not None:
+                address_of(kernel, kernel_args)
         child.wait()
 
     def _after_compiled(self, traj: Trajectories, t0: int, n: int) -> None:

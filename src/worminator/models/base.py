@@ -46,11 +46,15 @@ class PeriodCall(NamedTuple):
     instances that tick. ``kernel`` returns None and releases the GIL. Splitting a run of
     ticks over several calls must give the same numbers as one call (all state between
     ticks lives in ``head``'s arrays), and ``middle``'s per-tick arrays (injections,
-    clamps) must hold at least as many ticks as any call asks."""
+    clamps) must hold at least as many ticks as any call asks. ``sparse``: a kernel with the
+    same arguments and the same numbers whose cost follows the active instances (lif's
+    per-instance kernel beside its lane kernel, which costs every lane of a block), called
+    for a period where few instances tick; None: ``kernel`` is that already."""
 
     kernel: Any
     head: tuple
     middle: tuple
+    sparse: Any = None
 
 
 _REGISTRY: dict[str, NeuronModel] = {}
