@@ -430,8 +430,10 @@ def run_lif_lanes(v, *args):
     the instances split over threads (:func:`lane_split`; GIL-free kernels), each share in
     blocks of up to LIF_LANES instances."""
     n_ticks = args[12].shape[0] - 1  # args[12]: shared_ptr (T+1,)
-    # a short call (a closed loop's one tick) is not worth a hand-off to another thread
-    cuts = lane_split(v.shape[0], nb.get_num_threads() if v.shape[0] * n_ticks >= 4096 else 1)
+    # a short call of one block (a closed loop's one tick at batch <= 64) is not worth a
+    # hand-off to another thread; several blocks were always split over threads
+    wide = v.shape[0] > LIF_LANES or v.shape[0] * n_ticks >= 4096
+    cuts = lane_split(v.shape[0], nb.get_num_threads() if wide else 1)
     if len(cuts) <= 2:
         _run_lif_lanes_range(0, v.shape[0], v, *args)
         return
