@@ -26,6 +26,7 @@ ratio. For OpenMP standalone the CPU figure is the whole program's (start-up inc
 
     .venv-bench/bin/python benchmarks/lif_vs_brian2.py                 # B = 1, 64, 1024
     .venv-bench/bin/python benchmarks/lif_vs_brian2.py --batches 1 64 --ticks 500 --modes cython cpp_standalone
+    PYTHONPATH=/tmp/wt-old/src python benchmarks/lif_vs_brian2.py --modes   # ours only: one side of an A/B
 """
 
 from __future__ import annotations
@@ -232,7 +233,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ticks", type=int, default=1000, help="ticks of dt (1 ms) per run")
     ap.add_argument("--numpy-max-batch", type=int, default=64,
                     help="skip Brian2's numpy mode above this batch (it takes minutes)")
-    ap.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    ap.add_argument("--modes", nargs="*", default=list(MODES), choices=MODES,
+                    help="Brian2's modes; none (a bare --modes): ours only, e.g. for a before/after A/B with "
+                         "PYTHONPATH=<git worktree>/src")
     ap.add_argument("--p-stim", type=float, default=0.2, help="probability of an electrode set per instance and tick")
     ap.add_argument("--p-touch", type=float, default=0.5)
     ap.add_argument("--repeats", type=int, default=5, help="timed runs per side and mode (medians reported)")
@@ -246,17 +249,22 @@ def main(argv=None) -> int:
     ap.add_argument("--json", type=Path, default=None)
     args = ap.parse_args(argv)
 
-    import brian2 as b2
     import numba
 
+    import worminator
     from worminator.engine import compile_network
 
     numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
-    b2.prefs.logging.console_log_level = "WARNING"
+    b2 = None
+    if args.modes:
+        import brian2 as b2
+
+        b2.prefs.logging.console_log_level = "WARNING"
     connectome, source = load_connectome(args.connectome)
     network = compile_network(connectome, "lif")
     dt_s = network.dt_s
-    print(f"# lif vs Brian2 {b2.__version__}: {source} ({network.n_cells} cells, {network.n_edges} edges), "
+    print(f"# lif, worminator from {Path(worminator.__file__).parent}"
+          + (f" vs Brian2 {b2.__version__}" if b2 else " (ours only)") + f": {source} ({network.n_cells} cells, {network.n_edges} edges), "
           f"{args.ticks} ticks of {dt_s * 1e3:g} ms, electrode sets with p={args.p_stim} per instance-tick")
     print("# " + machine_line())
     results = []
