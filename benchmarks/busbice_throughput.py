@@ -334,7 +334,19 @@ def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p
                 kernel.run_busbice_lanes_serial(acc, *args)
             digests.add(zlib.crc32(acc.tobytes() + motor.tobytes() + overflow.tobytes()))
     agree = len(sides["baseline"][2] | sides["tree"][2]) == 1
-    return sides["baseline"][1], sides["tree"][1], agree
+    # per block, the fastest of the repeats: a call the scheduler preempted is never the
+    # fastest, so on a loaded machine this resolves differences the medians cannot
+    n_blocks = int(busbice.n_lane_blocks(busbice.n_lane_instances(acc0, args[0])))
+    fastest = {side: np.full(n_blocks, np.inf) for side in sides}
+    for _ in range(repeats):
+        for side, (kernel, _, _) in sides.items():
+            acc = acc0.copy()
+            overflow[:, 0] = -1
+            for blk in range(n_blocks):
+                t0 = time.perf_counter()
+                kernel._run_busbice_lanes_range(blk, blk + 1, acc, *args)
+                fastest[side][blk] = min(fastest[side][blk], time.perf_counter() - t0)
+    return sides["baseline"][1], sides["tree"][1], agree, {side: float(f.sum()) for side, f in fastest.items()}
 
 
 def empty_call_cost(connectome, dtype, kernel_module, calls=2000, repeats=15):
@@ -452,7 +464,7 @@ def main(argv=None) -> int:
 
         result["baseline"] = {"rev": args.baseline}
         for dtype in (np.int32, np.int64):
-            old, new, same = lane_kernel_ab(connectome, dtype, baseline, args.instances, args.ticks, args.repeats,
+            old, new, same, fastest = lane_kernel_ab(connectome, dtype, baseline, args.instances, args.ticks, args.repeats,
                                             args.p_touch, args.seed)
             work = args.instances * args.ticks
             name = np.dtype(dtype).name
@@ -461,6 +473,9 @@ def main(argv=None) -> int:
                   f"{work / new.median / 1e6:.2f} M ({work / new.worst / 1e6:.2f}-{work / new.best / 1e6:.2f}), "
                   f"n={args.repeats} each, alternating; results identical: {'yes' if same else 'NO'}; "
                   f"this tree is {ratio(old, new, same)}")
+            print(f"lane kernel {name}, one thread, fastest of {args.repeats} per block summed: {args.baseline} "
+                  f"{work / fastest['baseline'] / 1e6:.2f} M instance-ticks/s, this tree "
+                  f"{work / fastest['tree'] / 1e6:.2f} M: {fastest['baseline'] / fastest['tree']:.2f}x")
             cost = {side: empty_call_cost(connectome, dtype, module)
                     for side, module in (("baseline", baseline), ("tree", busbice))}
             print(f"empty _lanes_blocks call {name} (by address, thread CPU, median of 15 x 2000): "
@@ -468,7 +483,8 @@ def main(argv=None) -> int:
                   f"{cost['baseline'][2] * 1e6:.1f}), this tree {cost['tree'][0] * 1e6:.1f} us "
                   f"({cost['tree'][1] * 1e6:.1f}-{cost['tree'][2] * 1e6:.1f})")
             result["baseline"][name] = {"old_rate_per_cpu_s": work / old.median, "new_rate_per_cpu_s": work / new.median,
-                                        "identical": same, "empty_call_s": cost}
+                                        "identical": same, "empty_call_s": cost,
+                                        "fastest_per_block_sum_s": fastest}
             if not same:
                 return 1
     ref = bench_reference(connectome, args.reference_instances, args.reference_ticks, args.repeats, args.p_touch,
