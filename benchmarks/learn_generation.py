@@ -35,9 +35,10 @@ environment (``bash benchmarks/setup_env.sh``):
     .venv-bench/bin/python benchmarks/learn_generation.py [--repeats 3] [--modes numpy cython]
         [--candidates 64] [--episode-s 150] [--quick]
 
-Worminator's rollout runs its robots in ``NUMBA_NUM_THREADS`` slices (one per 256 robots at
-most), each slice's whole episode one compiled call (``learning.episode_kernel``) on its
-own thread, without the GIL; ``NUMBA_NUM_THREADS=1`` runs one slice. This host schedules by
+Worminator's rollout runs its robots in chunks of 64 (8 candidates x 8 starts), each chunk's
+whole episode and then its measures one compiled call each (``learning.episode_kernel``,
+``learning.episode_measures``), taken in turn by ``NUMBA_NUM_THREADS`` threads (one per 256
+robots at most), without the GIL; ``NUMBA_NUM_THREADS=1`` runs them on one thread. This host schedules by
 session: while other sessions load it past its cores a second thread adds no CPU share, so
 quote the load average with every figure (docs/learning-generation.md has the measured
 figures).
