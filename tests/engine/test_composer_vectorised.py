@@ -30,6 +30,8 @@ def test_izhikevich_fused_kernel_uses_packed_double_arithmetic(tmp_path, monkeyp
     cells = ["a", "b", "c"]
     net = compile_network(Connectome(cells, np.array([0, 1]), np.array([1, 2]), np.array([2.0, 1.0])),
                           "izhikevich", readout=None)
+    # the registered model keeps the kernels an earlier test composed: run the ones composed here
+    monkeypatch.setattr(net.populations[0].model, "_kernels", kernels)
     sim = Simulation(net, 2)
     sim.stimulate("a", mode="inject", value=10.0, ticks=[0])
     sim.run(50, record=False)  # the fused kernel (run_range) compiles here

@@ -21,8 +21,16 @@ The per-cell text is branch-free (a refractory cell steps and keeps its old stat
 select, every reset is computed and a fired cell's kept, the fired list is compacted in a
 loop of its own, ``error_model="numpy"`` drops the check per division), so LLVM vectorises
 the loops over a row of cells (state is (B, N), a row contiguous): packed double arithmetic,
-each element's operations unchanged, hence the same numbers as scalar code. A model whose
-step calls ``exp`` stays scalar there (numba calls libm per element; no SVML here).
+each element's operations unchanged, hence the same numbers as scalar code. Two details keep
+those loops free of masked loads and stores (``vmaskmovpd``: microcoded, slow on AMD Zen),
+which LLVM otherwise makes of a kept value: the selects are :func:`select` (one LLVM
+``select``), not Python conditionals (branches, which the vectoriser if-converts into masked
+memory operations), and ``run_range`` keeps instance b's own state in two row buffers (the
+integrate loop reads ``c_`` and writes ``n_``, the arrival loop reads ``n_`` and writes
+``c_``), so that no kept value is stored where it was just loaded from. A model whose step
+calls ``exp`` stays scalar there (numba calls libm per element; no SVML here). Graded
+transmission computes ``1 + exp(...)`` once per presynaptic cell per tick; each edge divides
+its weight by it (the same numbers as per edge, a tenth of the exps on the C. elegans graph).
 
 The source goes to a file named by a digest of everything that makes its machine code (the
 generated text, this file, the contract, the electrode helper and the model's source file),
