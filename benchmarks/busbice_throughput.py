@@ -308,6 +308,9 @@ def _captured_lane_calls():
         simulation.run_busbice_lanes, simulation.run_busbice_lanes_serial = saved
 
 
+SHORT_TICKS = 20  # ticks per call of the fastest-per-block figure (see lane_kernel_ab)
+
+
 def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p_touch, seed):
     """Baseline's and this tree's run_busbice_lanes_serial on the same inputs (the arguments
     Simulation.run passes for one benchmark call), alternating, thread CPU seconds; and
@@ -335,10 +338,18 @@ def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p
             digests.add(zlib.crc32(acc.tobytes() + motor.tobytes() + overflow.tobytes()))
     agree = len(sides["baseline"][2] | sides["tree"][2]) == 1
     # per block, the fastest of the repeats: a call the scheduler preempted is never the
-    # fastest, so on a loaded machine this resolves differences the medians cannot
+    # fastest, so on a loaded machine this resolves differences the medians cannot. Calls
+    # of SHORT_TICKS ticks (~0.5 ms a block): at 200 ticks (~5 ms) nearly every call is
+    # preempted at load 15, and the fastest says nothing.
+    short = min(n_ticks, SHORT_TICKS)
+    with _captured_lane_calls() as calls:
+        sim.run(short, schedule_from_choices(random_choices(rng, short, n_instances, p_touch), touch, food, sim.tick),
+                record=False)
+    acc0, *args = calls[0]
+    overflow = args[-1]
     n_blocks = int(busbice.n_lane_blocks(busbice.n_lane_instances(acc0, args[0])))
     fastest = {side: np.full(n_blocks, np.inf) for side in sides}
-    for _ in range(repeats):
+    for _ in range(max(repeats, 15)):
         for side, (kernel, _, _) in sides.items():
             acc = acc0.copy()
             overflow[:, 0] = -1
@@ -346,7 +357,8 @@ def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p
                 t0 = time.perf_counter()
                 kernel._run_busbice_lanes_range(blk, blk + 1, acc, *args)
                 fastest[side][blk] = min(fastest[side][blk], time.perf_counter() - t0)
-    return sides["baseline"][1], sides["tree"][1], agree, {side: float(f.sum()) for side, f in fastest.items()}
+    fastest_rate = {side: n_instances * short / float(f.sum()) for side, f in fastest.items()}
+    return sides["baseline"][1], sides["tree"][1], agree, fastest_rate
 
 
 def empty_call_cost(connectome, dtype, kernel_module, calls=2000, repeats=15):
@@ -473,9 +485,10 @@ def main(argv=None) -> int:
                   f"{work / new.median / 1e6:.2f} M ({work / new.worst / 1e6:.2f}-{work / new.best / 1e6:.2f}), "
                   f"n={args.repeats} each, alternating; results identical: {'yes' if same else 'NO'}; "
                   f"this tree is {ratio(old, new, same)}")
-            print(f"lane kernel {name}, one thread, fastest of {args.repeats} per block summed: {args.baseline} "
-                  f"{work / fastest['baseline'] / 1e6:.2f} M instance-ticks/s, this tree "
-                  f"{work / fastest['tree'] / 1e6:.2f} M: {fastest['baseline'] / fastest['tree']:.2f}x")
+            print(f"lane kernel {name}, one thread, fastest of {max(args.repeats, 15)} per block "
+                  f"({min(args.ticks, SHORT_TICKS)}-tick calls) summed: {args.baseline} "
+                  f"{fastest['baseline'] / 1e6:.2f} M instance-ticks/s, this tree {fastest['tree'] / 1e6:.2f} M: "
+                  f"{fastest['tree'] / fastest['baseline']:.2f}x")
             cost = {side: empty_call_cost(connectome, dtype, module)
                     for side, module in (("baseline", baseline), ("tree", busbice))}
             print(f"empty _lanes_blocks call {name} (by address, thread CPU, median of 15 x 2000): "
@@ -484,7 +497,7 @@ def main(argv=None) -> int:
                   f"({cost['tree'][1] * 1e6:.1f}-{cost['tree'][2] * 1e6:.1f})")
             result["baseline"][name] = {"old_rate_per_cpu_s": work / old.median, "new_rate_per_cpu_s": work / new.median,
                                         "identical": same, "empty_call_s": cost,
-                                        "fastest_per_block_sum_s": fastest}
+                                        "fastest_per_block_rate": fastest}
             if not same:
                 return 1
     ref = bench_reference(connectome, args.reference_instances, args.reference_ticks, args.repeats, args.p_touch,
