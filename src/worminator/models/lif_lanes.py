@@ -37,9 +37,9 @@ from worminator.models.simd import thread_pool as _thread_pool
 from worminator.models.simd import vload as _vload
 from worminator.models.simd import vstore as _vstore
 
-#: instances per block: one SIMD row of doubles per cell (8 zmm registers). 32 lanes would
-#: let a batch of 64 use two threads, but cost 1.7x more per instance-tick (per-edge work
-#: is amortised over half the lanes): measured 489 vs 282 ns on one thread
+#: instances per block at most: one row of doubles per cell. A narrower block (a batch of 64
+#: on two threads: two of 32, see lane_split) works on its 16-lane groups only; per
+#: instance it costs ~1.25x a full block (per-edge and per-cell work over fewer lanes)
 LIF_LANES = 64
 
 _I32 = ir.IntType(32)
