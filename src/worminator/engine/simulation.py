@@ -482,13 +482,38 @@ class Simulation:
         fire_events, inject, clamps = self._stimulus_events(n_ticks)
         fire_events = fire_events + events
         path = self._fast_path(n_ticks, inject, clamps)
+        start = self.tick
         if path == "busbice":
             return self._advance_fused_busbice(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
         if path == "lif":
-            return self._advance_fused_lif(n_ticks, fire_events, record_cells, want_fired, active)
-        if path == "composed":
-            return self._advance_composed(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
-        return self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+            res = self._advance_fused_lif(n_ticks, fire_events, record_cells, want_fired, active)
+        elif path == "composed":
+            res = self._advance_composed(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+        else:
+            res = self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
+        self.check_finite(f"ticks {start}..{self.tick - 1}" if n_ticks > 1 else f"tick {start}")
+        return res
+
+    def check_finite(self, when: str) -> None:
+        """SimulationError if a float state variable of any population is NaN or infinite
+        (a diverged integration: such a cell would never fire again, silently). ``when``
+        says where in the run, e.g. "ticks 0..199". Cheap (np.isfinite over (B, n) arrays),
+        so it runs after every call of a kernel, not per tick."""
+        for p, st in zip(self.network.populations, self._state, strict=True):
+            for name, arr in st.items():
+                if not isinstance(arr, np.ndarray) or arr.dtype.kind != "f" or np.isfinite(arr).all():
+                    continue
+                bad = np.argwhere(~np.isfinite(arr))
+                at = tuple(int(x) for x in bad[0])  # (instance, cell) for a (B, n) variable
+                b = at[0]
+                i = at[1] if len(at) > 1 else -1
+                cell = self.network.cells[int(p.cells[i])] if 0 <= i < p.cells.size else "(no cell)"
+                scale = "weight_scale" if "weight_scale" in p.params else "input weights"
+                raise SimulationError(
+                    f"{p.model.name} state {name!r} of cell {cell} in instance {b} became {arr[at]} "
+                    f"within {when} ({bad.shape[0]} value(s) non-finite): the integration diverged, so the "
+                    f"run stopped (lower the model's {scale} or the injected current, or use a smaller dt)"
+                )
 
     def _advance_composed(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
         """A network of one contract model: its composed kernel (bit for bit the general path)."""

@@ -297,8 +297,8 @@ class ClosedLoop:
     def run(self, duration_s: float | None = None, progress: bool = False) -> Trajectories:
         """Step for ``duration_s`` (default: the config's) and return the trajectories.
 
-        A SimulationError (a brain's accumulator about to overflow) stops the run and
-        leaves the loop in an undefined state: reset() it.
+        A SimulationError (a brain's accumulator about to overflow, a float brain's state
+        gone NaN or infinite) stops the run and leaves the loop in an undefined state: reset() it.
         """
         duration = self.config.duration_s if duration_s is None else float(duration_s)
         n_ticks = int(math.floor(duration / self.brain_dt_s + 1e-9))
@@ -462,6 +462,9 @@ class ClosedLoop:
             periods(*args[0])
             for f in futures:
                 f.result()
+        # a diverged brain (NaN / inf state) stops the run here, as step() does after its call
+        tick = self.sim.tick
+        self.sim.check_finite(f"periods {t0}..{t0 + n - 1} (brain ticks {tick}..{tick + n * steps - 1})")
         self._after_compiled(traj, t0, n)
 
     def _compile_contract_callees(self, periods: contract_periods.ContractPeriods, args: tuple) -> None:

@@ -14,6 +14,20 @@ Parameter sets (``preset``), Fig. 2 of the 2003 paper: RS regular spiking, IB in
 bursting, CH chattering, FS fast spiking, LTS low-threshold spiking, TC thalamo-cortical,
 RZ resonator. Explicit a, b, c, d override the preset's. A delivered weight w jumps v by
 ``weight_scale * w`` mV; an inject electrode adds to the held input current I.
+
+Bound (issue 10): each step starts from v bounded to [v_min_mv, v_peak_mv]. A tick's
+arrivals on the bundled connectome (|w| up to 37, summed |w| up to 342 into one cell, at
+3 mV per unit weight) move v by up to ~1000 mV; from there the quadratic half steps reach
+~1e7 mV, u's update takes that v, and v and u ran to inf and NaN within the default closed
+loop's first 0.2 s period (AVAL), after which the cell never fired again. A cell pushed to
+or past its cut-off integrates from the cut-off (and fires: the paper's program resets any
+v >= 30 before it integrates, so it never integrates from above the cut-off either); the
+lower bound is NEST's izhikevich ``V_min`` (an absolute lower bound of v), here -100 mV:
+below the left root of the v-nullcline at u = I = 0 (-82.66 mV) and every preset's reset c,
+so a cell on its own dynamics never meets it, and where a step from it stays bounded. A run
+whose v starts every step inside the bounds is unchanged (benchmarks/models_vs_brian2.py
+writes the same bound on Brian2's side). weight_scale stays 3 mV: the bound, not a smaller
+scale, keeps the loop finite, and at 1 mV the muscles stay silent.
 """
 
 from __future__ import annotations
@@ -41,8 +55,13 @@ PRESETS = {
 
 
 @njit(cache=True, inline="always")
-def step(v_mv, u, i_in, a, b, c, d, v_peak_mv, dt_ms):
-    """One step of dt_ms: two half steps of v, then u with the new v."""
+def step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms):
+    """One step of dt_ms: v bounded to [v_min_mv, v_peak_mv], two half steps of v, then u
+    with the new v."""
+    # the bound: a tick's arrivals (weight_scale * summed weights, up to ~1000 mV on the
+    # bundled connectome) must not start the quadratic half steps far outside the model's
+    # range, where v reaches ~1e7 mV and u, updated with it, runs to inf (then NaN)
+    v_mv = min(max(v_mv, v_min_mv), v_peak_mv)
     half = 0.5 * dt_ms
     v_mv = v_mv + half * (0.04 * v_mv * v_mv + 5.0 * v_mv + 140.0 - u + i_in)
     v_mv = v_mv + half * (0.04 * v_mv * v_mv + 5.0 * v_mv + 140.0 - u + i_in)
@@ -51,12 +70,12 @@ def step(v_mv, u, i_in, a, b, c, d, v_peak_mv, dt_ms):
 
 
 @njit(cache=True, inline="always")
-def threshold(v_mv, u, a, b, c, d, v_peak_mv):
+def threshold(v_mv, u, a, b, c, d, v_peak_mv, v_min_mv):
     return v_mv >= v_peak_mv
 
 
 @njit(cache=True, inline="always")
-def reset(v_mv, u, a, b, c, d, v_peak_mv):
+def reset(v_mv, u, a, b, c, d, v_peak_mv, v_min_mv):
     return c, u + d
 
 
@@ -74,7 +93,8 @@ SPEC = ModelSpec(
             Param("b", "1", 0.2, "sensitivity of u to v"),
             Param("c", "mV", -65.0, "after-spike reset of v"),
             Param("d", "mV/ms", 8.0, "after-spike increment of u"),
-            Param("v_peak_mv", "mV", 30.0, "spike cut-off")),
+            Param("v_peak_mv", "mV", 30.0, "spike cut-off (and the upper bound of v at a step's start)"),
+            Param("v_min_mv", "mV", -100.0, "lower bound of v at a step's start (NEST's V_min)")),
     step=step,
     spiking=Spiking(threshold, reset),
     # 3 mV per unit weight: the bundled connectome's sensory electrodes then reach its motor
