@@ -113,7 +113,7 @@ def _synapses(b2, network, n_instances, group, on_pre):
 
 def build_izhikevich(b2, network, n_instances, events, dt_s, record):
     p = network.populations[0].params
-    ns = {k: _one(p, k) for k in ("a", "b", "c", "d", "v_peak_mv", "weight_scale")}
+    ns = {k: _one(p, k) for k in ("a", "b", "c", "d", "v_peak_mv", "v_min_mv", "weight_scale")}
     ns["half"] = 0.5 * dt_s * 1e3
     ns["dt_ms"] = dt_s * 1e3
     eqs = "v : 1\nu : 1\nacc : 1\ni_ext : 1"
@@ -125,8 +125,10 @@ def build_izhikevich(b2, network, n_instances, events, dt_s, record):
     # statement through sympy, which reorders a longer sum (``0.04 * v * v + 5.0 * v + 140.0 - u
     # + i_in`` became ``(140.0 + ((i_in + 0.04 * v ** 2) + 5.0 * v)) - u``, other roundings);
     # a binary operation it can only commute, which IEEE arithmetic rounds the same
-    group.run_regularly("\n".join(["i_in = i_ext"] + IZH_HALF_STEP * 2 + ["dt_a = dt_ms * a", "bv = b * v",
-                                                                       "du = bv - u", "u = u + dt_a * du"]),
+    # (the step starts from v bounded to [v_min_mv, v_peak_mv], as models/izhikevich.py's does)
+    group.run_regularly("\n".join(["i_in = i_ext", "v = clip(v, v_min_mv, v_peak_mv)"] + IZH_HALF_STEP * 2 +
+                                   ["dt_a = dt_ms * a", "bv = b * v",
+                                    "du = bv - u", "u = u + dt_a * du"]),
                         when="groups", name="step")
     group.run_regularly("v = v + weight_scale * acc\nacc = 0", when="after_synapses", name="arrive")
     return _finish(b2, network, n_instances, events, dt_s, group, "acc_post += w", record)
