@@ -90,3 +90,16 @@ def test_cli_run_izhikevich_2_s_exits_0(tmp_path, capsys):
                "--out", str(tmp_path / "out")])
     assert rc == 0
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_cli_simulate_diverging_izhikevich_exits_with_one_line_naming_cell_and_tick(tmp_path, capsys):
+    # (no CLI flag sets a model parameter; a 10 ms step diverges the quadratic half steps)
+    stim = tmp_path / "stim.csv"
+    stim.write_text("tick,neuron\n0,ASHL\n1,ASHR\n5,ASHL\n10,AVAL\n")
+    out = tmp_path / "rec.npz"
+    rc = main(["simulate", "--model", "izhikevich", "--dt", "0.01", "--ticks", "200", "--stimulus", str(stim),
+               "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert rc != 0 and "Traceback" not in err and len(err.splitlines()) == 1, err
+    assert "izhikevich state 'v_mv' became non-finite in cell " in err and " at tick " in err
+    assert not out.exists()

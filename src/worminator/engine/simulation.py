@@ -491,28 +491,41 @@ class Simulation:
             res = self._advance_composed(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
         else:
             res = self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
-        self.check_finite(f"ticks {start}..{self.tick - 1}" if n_ticks > 1 else f"tick {start}")
+        if self._is_integer:
+            return res
+        when = f"ticks {start}..{self.tick - 1}" if n_ticks > 1 else f"tick {start}"
+        first = None
+        rec = res.get("state")
+        if rec is not None and record_cells is not None and rec.size and not np.isfinite(rec).all():
+            # a recorded run says where it began: the first tick (and cell) seen non-finite
+            t, b, k = (int(x) for x in np.argwhere(~np.isfinite(rec))[0])
+            first = (start + t, self.network.cells[int(record_cells[k])], b)
+        self.check_finite(when, first)
         return res
 
-    def check_finite(self, when: str) -> None:
+    def check_finite(self, when: str, first: tuple[int, str, int] | None = None) -> None:
         """SimulationError if a float state variable of any population is NaN or infinite
         (a diverged integration: such a cell would never fire again, silently). ``when``
-        says where in the run, e.g. "ticks 0..199". Cheap (np.isfinite over (B, n) arrays),
-        so it runs after every call of a kernel, not per tick."""
+        says where in the run, e.g. "ticks 0..199"; ``first`` (tick, cell, instance), where
+        a recording saw it, where it began. Cheap (np.isfinite over (B, n) arrays), so it
+        runs after every call of a kernel, not per tick."""
         for p, st in zip(self.network.populations, self._state, strict=True):
             for name, arr in st.items():
                 if not isinstance(arr, np.ndarray) or arr.dtype.kind != "f" or np.isfinite(arr).all():
                     continue
                 bad = np.argwhere(~np.isfinite(arr))
                 at = tuple(int(x) for x in bad[0])  # (instance, cell) for a (B, n) variable
-                b = at[0]
                 i = at[1] if len(at) > 1 else -1
                 cell = self.network.cells[int(p.cells[i])] if 0 <= i < p.cells.size else "(no cell)"
+                if first is not None:
+                    where = f"cell {first[1]} in instance {first[2]} at tick {first[0]} (first recorded)"
+                else:
+                    where = f"cell {cell} in instance {at[0]} within {when}"
                 scale = "weight_scale" if "weight_scale" in p.params else "input weights"
                 raise SimulationError(
-                    f"{p.model.name} state {name!r} of cell {cell} in instance {b} became {arr[at]} "
-                    f"within {when} ({bad.shape[0]} value(s) non-finite): the integration diverged, so the "
-                    f"run stopped (lower the model's {scale} or the injected current, or use a smaller dt)"
+                    f"{p.model.name} state {name!r} became non-finite in {where} ({bad.shape[0]} value(s) "
+                    f"NaN or inf at the end of {when}): the integration diverged, so the run stopped "
+                    f"(lower the model's {scale} or the injected current, or use a smaller dt)"
                 )
 
     def _advance_composed(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
