@@ -511,7 +511,11 @@ class Simulation:
         runs after every call of a kernel, not per tick."""
         for p, st in zip(self.network.populations, self._state, strict=True):
             for name, arr in st.items():
-                if not isinstance(arr, np.ndarray) or arr.dtype.kind != "f" or np.isfinite(arr).all():
+                if not isinstance(arr, np.ndarray) or arr.dtype.kind != "f":
+                    continue
+                # a finite sum says every value is finite (NaN and inf propagate) without a (B, n)
+                # mask; a sum that overflowed from finite values takes the exact test
+                if np.isfinite(arr.sum()) or np.isfinite(arr).all():
                     continue
                 bad = np.argwhere(~np.isfinite(arr))
                 at = tuple(int(x) for x in bad[0])  # (instance, cell) for a (B, n) variable
