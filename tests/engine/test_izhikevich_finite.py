@@ -103,3 +103,21 @@ def test_cli_simulate_diverging_izhikevich_exits_with_one_line_naming_cell_and_t
     assert rc != 0 and "Traceback" not in err and len(err.splitlines()) == 1, err
     assert "izhikevich state 'v_mv' became non-finite in cell " in err and " at tick " in err
     assert not out.exists()
+
+
+def test_a_stopped_run_keeps_the_periods_before_the_failing_step():
+    loop = ClosedLoop(LoopConfig(n_robots=2, model="izhikevich", seed=0, duration_s=2.0))
+    loop.compiled_run = False
+    step = loop.step
+
+    def step_with_a_fault():
+        if loop.n_ticks == 3:  # a diverged value in instance 1's cell 7 before the 4th period
+            loop.sim.population_state(0)["u"][1, 7] = np.inf
+        step()
+
+    loop.step = step_with_a_fault
+    with pytest.raises(SimulationError, match=r"in instance 1 within ticks 600\.\.799") as info:
+        loop.run()
+    done = info.value.trajectories
+    assert done.n_ticks == 3 and np.isfinite(done.x_m).all()
+    assert f"cell {loop.network.cells[7]} " in str(info.value)

@@ -19,7 +19,7 @@ from worminator.cli.common import (
     writable_folder,
 )
 from worminator.connectome.readouts import READOUTS, describe_readout
-from worminator.errors import ConfigError, SelectionError
+from worminator.errors import ConfigError, SelectionError, SimulationError
 
 
 def register(sub) -> None:
@@ -125,7 +125,16 @@ def run(args) -> int:
     if args.ablate:
         loop.set_network(loop.base_network.remove_cells(args.ablate))
     t0 = time.perf_counter()
-    traj = loop.run(progress=not args.no_progress)
+    try:
+        traj = loop.run(progress=not args.no_progress)
+    except SimulationError as exc:
+        # a stopped run keeps the periods it completed (busbice's overflow, a diverged brain)
+        done = getattr(exc, "trajectories", None)
+        if done is None or not done.n_ticks:
+            raise
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = done.save(args.out / "trajectories.partial.parquet")
+        raise SimulationError(f"{exc}; the {done.n_ticks} periods before it are in {path}") from None
     wall = time.perf_counter() - t0
     return _write_outputs(args.out, traj, loop, wall, nwb=args.nwb, ablated=args.ablate)
 

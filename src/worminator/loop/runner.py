@@ -32,7 +32,7 @@ from worminator.body.world import World, act_kernel, sense_kernel
 from worminator.connectome.readouts import no_readout_message
 from worminator.connectome.types import Connectome
 from worminator.engine import Network, Simulation, compile_network
-from worminator.errors import ConfigError
+from worminator.errors import ConfigError, SimulationError
 from worminator.kernel_calls import address_of
 from worminator.loop import contract_periods, fused
 from worminator.loop.analogue import AnalogueInputs
@@ -299,6 +299,7 @@ class ClosedLoop:
 
         A SimulationError (a brain's accumulator about to overflow, a float brain's state
         gone NaN or infinite) stops the run and leaves the loop in an undefined state: reset() it.
+        The error's ``trajectories`` attribute holds the periods before the failing call.
         """
         duration = self.config.duration_s if duration_s is None else float(duration_s)
         n_ticks = int(math.floor(duration / self.brain_dt_s + 1e-9))
@@ -330,13 +331,18 @@ class ClosedLoop:
             # numba compiles on first use (a minute or more): say so rather than sit silent at 0
             print("compiling kernels once (cached for later runs)...", file=sys.stderr, flush=True)
         while t < n_ticks:
-            if compiled and self._pending is None:
-                n = min(CHUNK_PERIODS, n_ticks - t)
-                (self._run_compiled if busbice else self._run_compiled_contract)(traj, t, n)
-            else:
-                n = 1
-                self.step()
-                self._record(traj, t, states)
+            try:
+                if compiled and self._pending is None:
+                    n = min(CHUNK_PERIODS, n_ticks - t)
+                    (self._run_compiled if busbice else self._run_compiled_contract)(traj, t, n)
+                else:
+                    n = 1
+                    self.step()
+                    self._record(traj, t, states)
+            except SimulationError as exc:
+                # the periods before the failing call or chunk are whole: the caller may keep them
+                exc.trajectories = traj.truncated(t)
+                raise
             t += n
             if progress and bar is None:
                 # the bar starts after the first chunk, which compiled or loaded the kernels,
