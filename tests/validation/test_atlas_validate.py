@@ -129,20 +129,21 @@ def test_cli_bad_flags_are_named(tmp_path, capsys, flags, message) -> None:
 
 
 def test_diverging_model_state_is_scored_silent_and_reported() -> None:
-    """izhikevich at 1 ms steps blows up (NaN) under strong drive: the pair is counted, not NaN-poisoned."""
+    """hh at 1 ms steps (40x its 0.025 ms default) blows up (NaN) under strong drive: the pair
+    is counted and reported, not NaN-poisoned, and the engine's non-finite guard
+    (Simulation.stop_on_non_finite) does not stop the validation."""
     worm = Connectome.from_edges([("A", "B", 400.0), ("B", "C", 5.0), ("C", "A", 5.0)], cells="ABC", name="hot")
     protocol = Protocol(pulse_s=0.1, rate_hz=1000.0, window_s=0.2)
-    net = compile_network(worm, "izhikevich", readout=None)
+    net = compile_network(worm, "hh", readout=None, dt_s=1e-3)
     raw = simulate_responses(net, np.array([0]), protocol)
-    if np.isfinite(raw).all():
-        pytest.skip("izhikevich did not diverge on this graph (model changed?)")
+    assert not np.isfinite(raw).all()
     n = worm.n_cells
     dff = np.where(np.eye(n, dtype=bool), np.nan, 0.1)
     measured = ~np.eye(n, dtype=bool)
     atlas = MeasuredAtlas(worm.cells, dff, np.full((n, n), 0.01), measured, measured, 0.05, "synthetic")
-    res = validate_atlas(worm, atlas, ["izhikevich"], n_shuffles=0, protocol=protocol)
-    assert res.diverged["izhikevich"]["hot"] >= 1
-    assert np.isfinite(res.scores["izhikevich"][0].stats["sign_agreement"])
+    res = validate_atlas(worm, atlas, ["hh"], n_shuffles=0, protocol=protocol, dt_s={"hh": 1e-3})
+    assert res.diverged["hh"]["hot"] >= 1
+    assert np.isfinite(res.scores["hh"][0].stats["sign_agreement"])
     assert "diverged" in to_markdown(res)
 
 

@@ -80,6 +80,10 @@ class Simulation:
         self._scratch = None
         #: use the lane-parallel busbice kernel for wide batches (False: always per-instance rows).
         self.lane_kernel = True
+        #: stop with a SimulationError when a float state variable turns NaN or inf
+        #: (:meth:`check_finite`). False: a caller that handles diverged instances itself (the
+        #: atlas validation scores a diverged pair as no response and reports the count).
+        self.stop_on_non_finite = True
         self._random_initial_state = random_initial_state
         self._set_network(network)
         self.reset()
@@ -491,7 +495,7 @@ class Simulation:
             res = self._advance_composed(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
         else:
             res = self._advance_general(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
-        if self._is_integer:
+        if self._is_integer or not self.stop_on_non_finite:
             return res
         when = f"ticks {start}..{self.tick - 1}" if n_ticks > 1 else f"tick {start}"
         first = None

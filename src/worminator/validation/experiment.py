@@ -83,6 +83,9 @@ def simulate_responses(network, stimulated: np.ndarray, protocol: Protocol, *,
     fire_ticks, n_ticks = protocol.ticks(network.dt_s)
     n_inst = stimulated.size + 1
     sim = Simulation(network, n_inst, seed=seed)
+    # a diverged instance (NaN / inf) is no measurable response: validate_atlas counts and
+    # reports those pairs rather than stopping a run over 100 shuffled networks
+    sim.stop_on_non_finite = False
     recorded = np.arange(network.n_cells) if recorded is None else np.asarray(recorded, dtype=np.int64)
     # the engine records its electrodes' cells sorted and once each
     kept, back = np.unique(recorded, return_inverse=True)
