@@ -15,10 +15,9 @@ as they were. tests/learning/test_learning_episode_kernel.py checks compiled epi
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
-from worminator.body.kinematics import drive, wrap_angle
+from worminator.body.kinematics import drive, store_pose
 from worminator.body.motor_map import P_IDX, P_NSEG, next_piece, start_noisy_program
 
 
@@ -53,15 +52,7 @@ def act_body(left, right, ticked, pause, pause_from_outcome, dt, kind, params, f
                                                          radius, circles, segments, gap, ramp_tol, slide_mu)
             hit_any = hit_any or hit
             t_left -= d
-        # renormalise the carried (cos, sin) pair, as act_kernel does
-        norm = np.sqrt(ch * ch + sh * sh)
-        x[i] = xi
-        y[i] = yi
-        heading[i] = wrap_angle(th)
-        cos_h[i] = ch / norm
-        sin_h[i] = sh / norm
-        v[i] = vi
-        w[i] = wi
+        store_pose(i, xi, yi, th, ch, sh, vi, wi, x, y, heading, cos_h, sin_h, v, w)  # as act_kernel does
         gap_lb[i] = gap
         contact[i] = hit_any
         busy[i] = prog[i, P_IDX] < prog[i, P_NSEG]
