@@ -8,7 +8,6 @@ lif) lists the defaults of its ``<Name>Params`` class, whose names carry their u
 from __future__ import annotations
 
 import json
-import sys
 
 
 def register(sub) -> None:
@@ -26,17 +25,14 @@ def _unit(name: str) -> str:
 
 def describe(model) -> dict:
     """One model as a JSON-able dict: name, doc, kind (contract / hand-written), params."""
+    from worminator.models.base import param_defaults
     from worminator.models.contract import spec_of
 
     spec = spec_of(model)
     if spec is not None:
         return {"kind": "contract", **spec.describe()}
-    cls = type(model)
-    defaults = getattr(sys.modules[cls.__module__], cls.__name__.removesuffix("Model") + "Params", None)
     params = []
-    for name, value in vars(defaults).items() if defaults is not None else ():
-        if name.startswith("_") or callable(value):
-            continue
+    for name, value in param_defaults(model).items():
         value = list(value) if isinstance(value, tuple) else value
         params.append({"name": name, "unit": _unit(name), "default": value, "doc": ""})
     return {"kind": "hand-written", "name": model.name, "doc": model.describe(), "primary": model.primary,

@@ -36,6 +36,9 @@ def register(sub) -> None:
                         "STEP if given (s, ms or us; a multiple of the finest); repeatable, first match wins; e.g. "
                         "--model lif --population hh:'ALM*,AVM,PLM*,AVA*,AVD*,AVB*,PVC*'@dt=0.025ms "
                         "(docs/models.md 'Mixed fidelity', 'Time')")
+    p.add_argument("--model-param", action="append", default=[], metavar="[MODEL:]NAME=VALUE",
+                   help="set a parameter of --model (or of MODEL, a --population's), e.g. --model lif --model-param "
+                        "tau_m_s=0.02; repeatable; the names are those `worminator models` lists")
     p.add_argument("--robot", default="turtlebot3_burger", help="robot profile name or TOML file")
     p.add_argument("--world", "--arena", dest="arena", default="paper", metavar="NAME|FILE.toml",
                    help="world: a name from `worminator worlds` or a TOML file (default: paper, the 9.5 m ring; "
@@ -98,8 +101,10 @@ def run(args) -> int:
         except ConfigError as exc:
             raise ConfigError(f"--physics mujoco: {exc}") from None
     populations = parse_populations(args.population)
+    model_params = parse_model_params(args.model_param, args.model)
     config = LoopConfig(
         n_robots=args.robots, duration_s=args.duration, seed=args.seed, source=args.source, model=args.model,
+        model_params=model_params,
         robot=args.robot, arena=args.arena, sensor_map=args.sensor_map, motor_map=args.motor_map, physics=args.physics,
         contact=args.contact, random_initial_state=args.random_initial_state, record_cells=args.record, readout=args.readout,
         populations=populations,
@@ -166,6 +171,41 @@ def parse_populations(values: list[str]) -> tuple[tuple[str, str], ...]:
                 raise ConfigError(f"--population {value!r}: {exc}") from None
         out.append((model, cells))
     return tuple(out)
+
+
+def parse_model_params(values: list[str], model: str) -> dict[str, dict]:
+    """``--model-param [MODEL:]NAME=VALUE`` values -> LoopConfig's ``model_params`` (MODEL:
+    default ``model``, the --model); VALUE an integer, else a number, else a string (a
+    preset's name). ConfigError naming the flag, the value, the parameter and the model's
+    parameters for a malformed value, an unknown parameter or a value the model refuses
+    (:func:`worminator.loop.config.check_model_param`, the check a TOML's model_params has)."""
+    from worminator.loop.config import check_model_param
+
+    out: dict[str, dict] = {}
+    for raw in values:
+        target, eq, text = raw.partition("=")
+        owner, colon, name = target.rpartition(":")
+        owner, name, text = (owner.strip() if colon else model), name.strip(), text.strip()
+        if not eq or not name or not text:
+            raise ConfigError(f"--model-param {raw!r}: expected [MODEL:]NAME=VALUE, e.g. --model lif --model-param "
+                              "tau_m_s=0.02 (`worminator models` lists each model's parameters)")
+        value = _parse_value(text)
+        try:
+            check_model_param(owner, name, value)
+        except ConfigError as exc:
+            raise ConfigError(f"--model-param {raw}: {exc}") from None
+        out.setdefault(owner, {})[name] = value
+    return out
+
+
+def _parse_value(text: str):
+    """An integer, else a float, else the text itself (a preset's name)."""
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
 
 
 def _replay(args) -> int:

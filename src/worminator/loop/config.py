@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
+
+import numpy as np
 
 from worminator.errors import ConfigError
 
@@ -81,6 +84,7 @@ class LoopConfig:
             raise ConfigError(f"physics must be one of {', '.join(PHYSICS)}, got {self.physics!r}")
         if self.contact not in CONTACTS:
             raise ConfigError(f"contact must be one of {', '.join(CONTACTS)}, got {self.contact!r}")
+        check_model_params(self.model_params)
 
     def replace(self, **changes) -> LoopConfig:
         return dataclasses.replace(self, **changes)
@@ -95,3 +99,54 @@ class LoopConfig:
         if unknown:
             raise ConfigError(f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
         return cls(**data)
+
+
+def check_model_params(model_params: Mapping[str, Any], where: str = "model_params") -> None:
+    """ConfigError naming ``where`` and the model for a model that is not registered, a
+    parameter it does not have or a value it refuses (:func:`check_model_param`): the one
+    check of LoopConfig's ``model_params``, a TOML experiment's and ``run --model-param``'s."""
+    if not isinstance(model_params, Mapping):
+        raise ConfigError(f"{where}: expected a table of model name -> parameters, got {model_params!r}")
+    if not model_params:
+        return
+    from worminator.models.base import get_model
+
+    for model, overrides in model_params.items():
+        try:
+            get_model(model)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+        if not isinstance(overrides, Mapping):
+            raise ConfigError(f"{where} {model}: expected a table of NAME = VALUE, got {overrides!r}")
+        for name, value in overrides.items():
+            try:
+                check_model_param(model, name, value)
+            except ConfigError as exc:
+                raise ConfigError(f"{where} {model}: {exc}") from None
+
+
+def check_model_param(model: str, name: str, value: Any) -> None:
+    """ConfigError unless the registered model ``model`` takes the override ``name`` =
+    ``value``; the message names the parameter and lists the model's parameters (the names
+    ``worminator models`` shows). The value is checked by the model's own ``params`` (the
+    check compile_network makes) where it is one value; a per-population array's length is
+    the network's, so it is checked when the network is compiled."""
+    from worminator.engine.graded_links import SCALE_PARAM
+    from worminator.models.base import get_model, param_names
+    from worminator.models.contract import spec_of
+
+    m = get_model(model)
+    known = param_names(m)
+    spec = spec_of(m)
+    if m.graded_input_scale is not None or spec is not None and spec.graded is not None:
+        # the engine's graded_in_scale: what the model's cells take from graded cells
+        known = (*known, SCALE_PARAM)
+    listed = f"{m.name}'s parameters: {', '.join(known)}"
+    if name not in known:
+        raise ConfigError(f"{m.name} has no parameter {name!r}; {listed}")
+    if name == SCALE_PARAM or np.ndim(value) != 0:
+        return
+    try:
+        m.params(("cell",), {name: value})
+    except ConfigError as exc:
+        raise ConfigError(f"{exc} ({listed})") from None

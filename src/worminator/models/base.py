@@ -194,6 +194,33 @@ def available_models() -> list[str]:
     return sorted({*_REGISTRY, *_LAZY})
 
 
+def param_defaults(model: NeuronModel) -> dict[str, Any]:
+    """name -> default of each parameter that ``model.params`` takes as an override, as
+    ``worminator models`` lists them: a contract model's spec parameters (its ``preset``
+    and ``dt_s`` come on top: :func:`param_names`); a hand-written model's ``<Name>Params``
+    class in its module (busbice: ``BusbiceParams``), whose names carry their units."""
+    from worminator.models.contract import spec_of
+
+    spec = spec_of(model)
+    if spec is not None:
+        return {q.name: q.default for q in spec.all_params}
+    import sys
+
+    cls = type(model)
+    defaults = getattr(sys.modules[cls.__module__], cls.__name__.removesuffix("Model") + "Params", None)
+    return {name: value for name, value in (vars(defaults).items() if defaults is not None else ())
+            if not name.startswith("_") and not callable(value)}
+
+
+def param_names(model: NeuronModel) -> tuple[str, ...]:
+    """Every override name ``model.params`` takes: :func:`param_defaults`' names, and for a
+    contract model its ``preset`` and ``dt_s`` (:meth:`ContractModel.params`)."""
+    from worminator.models.contract import spec_of
+
+    extra = ("preset", "dt_s") if spec_of(model) is not None else ()
+    return (*param_defaults(model), *extra)
+
+
 def per_cell(value: Any, n: int, dtype, name: str) -> np.ndarray:
     """Broadcast a scalar or length-n sequence to an (n,) array; ConfigError otherwise."""
     try:
