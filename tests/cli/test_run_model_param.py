@@ -56,3 +56,12 @@ def test_loop_config_checks_model_params_as_the_flag_does():
     # network's, checked when it is compiled), pass
     LoopConfig(model="izhikevich", model_params={"izhikevich": {"preset": "CH", "dt_s": 5e-4,
                                                                 "a": [0.02, 0.03]}})
+
+
+def test_a_population_models_parameter_takes_its_name():
+    from worminator.cli.run_cmd import parse_model_params
+
+    got = parse_model_params(["hh:g_na=100", "preset=CH", "hh:celsius=6.3"], "izhikevich")
+    assert got == {"hh": {"g_na": 100, "celsius": 6.3}, "izhikevich": {"preset": "CH"}}
+    with pytest.raises(ConfigError, match=r"--model-param hh:tau_m_s=1: hh has no parameter 'tau_m_s'; hh's par"):
+        parse_model_params(["hh:tau_m_s=1"], "lif")
