@@ -250,6 +250,41 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights, n_gr
 
 
 @intrinsic
+def _lif_reset(typingctx, v, refractory, count, bits, i, v_reset, refractory_new, n_groups):
+    """Row i in the lanes of ``bits`` (the cell's fired lanes): v = v_reset, refractory =
+    refractory_new, count += 1; the other lanes are kept. Whole vectors, CHUNK lanes at a
+    time in the first ``n_groups`` groups, each a load, a blend and a plain store (the
+    kept values through :func:`_opaque`: no masked store). One call per fired cell,
+    against a scalar store per fired lane (~8 cycles each, 40% of the tick's ~1400 at 32
+    lanes on the C. elegans benchmark)."""
+    sig = types.void(v, refractory, count, bits, i, v_reset, refractory_new, n_groups)
+
+    def codegen(context, builder, sig, args):
+        v_a, r_a, c_a = (context.make_array(sig.args[k])(context, builder, args[k]) for k in range(3))
+        i = args[4]
+        fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
+        iv = ir.VectorType(_I64, CHUNK)
+        vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
+        rrow = _row_ptr(builder, r_a, i, _lanes(context, sig.args[1].dtype))
+        crow = _row_ptr(builder, c_a, i, _lanes(context, sig.args[2].dtype))
+        bits = _splat(builder, args[3], iv)
+        v_new = _splat(builder, args[5], fv)
+        r_new = _splat(builder, args[6], iv)
+        for g in range(LIF_LANES // GROUP_LANES):
+            with builder.if_then(builder.icmp_signed(">", args[7], ir.Constant(_I64, g))):
+                for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
+                    m = _chunk_sign_mask(builder, bits, c)
+                    vp, rp, cp = (_chunk_ptr(builder, row, c, t) for row, t in ((vrow, fv), (rrow, iv), (crow, iv)))
+                    _vstore(builder, builder.select(m, v_new, _opaque(builder, _vload(builder, vp))), vp)
+                    _vstore(builder, builder.select(m, r_new, _opaque(builder, _vload(builder, rp))), rp)
+                    # a fired lane's mask is -1: count - (-1)
+                    _vstore(builder, builder.sub(_vload(builder, cp), builder.sext(m, iv)), cp)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
 def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
     """The row kernel's integrate and threshold for cells i0..i0+CHUNK-1 of one instance
     (1D contiguous arrays, at least i0 + CHUNK long): refractory cells count down and hold
@@ -318,11 +353,16 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
             in_pre[q] = j
             in_w[q] = out_w[e]
             fill[post[e]] = q + 1
-    # block buffers, allocated once per call (a closed loop calls with one tick)
-    vb = np.empty((n_cells, LIF_LANES), dtype=np.float64)
-    refr = np.empty((n_cells, LIF_LANES), dtype=np.int64)
-    v_inf = np.empty((n_cells, LIF_LANES), dtype=np.float64)
-    count = np.empty((n_cells, LIF_LANES), dtype=np.int64)
+    # block buffers, allocated once per call (a closed loop calls with one tick), rows as
+    # wide as the widest block in whole groups: a share of 32 lanes keeps 32-lane rows, half
+    # the cache lines and pages of 64-lane ones (the state is ~100 KB a row set at 32 lanes,
+    # so the tick's rows live in L2, not L1)
+    width = min(LIF_LANES, (inst_hi - inst_lo + GROUP_LANES - 1) // GROUP_LANES * GROUP_LANES)
+    vb = np.empty((n_cells, width), dtype=np.float64)
+    refr = np.empty((n_cells, width), dtype=np.int64)
+    v_inf = np.empty((n_cells, width), dtype=np.float64)
+    v_inf_cell = np.empty(n_cells, dtype=np.float64)
+    count = np.empty((n_cells, width), dtype=np.int64)
     fired = np.zeros(n_cells, dtype=np.int64)
     masks = np.empty(max_in, dtype=np.int64)
     weights = np.empty(max_in, dtype=np.float64)
@@ -337,7 +377,10 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
         # the block's state, transposed to cells x lanes (read along the (B, N) rows);
         # padding lanes: zeros, never active. For one-tick calls (a closed loop) this copy
         # in and out costs more than the tick itself (~2 cycles per value, strided writes).
-        for l in range(LIF_LANES):
+        for i in range(n_cells):
+            v_inf_cell[i] = v_rest[i] + r_m[i] * i_ext[b0, i]
+        uniform = True  # every lane's v_inf the cell's: one value a row, no row to stream
+        for l in range(width):
             if l < n_lanes:
                 b = b0 + l
                 for i in range(n_cells):
@@ -345,6 +388,7 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                     refr[i, l] = refractory_left[b, i]
                     v_inf[i, l] = v_rest[i] + r_m[i] * i_ext[b, i]
                     count[i, l] = 0
+                    uniform &= v_inf[i, l] == v_inf_cell[i]
             else:
                 for i in range(n_cells):
                     vb[i, l] = 0.0
@@ -358,8 +402,12 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                 for l in range(n_lanes):
                     if active[t, b0 + l]:
                         on |= np.int64(1) << l
-            for i in range(n_cells):
-                _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], on, n_groups)
+            if uniform:  # (a NaN v_inf is never equal: such a block takes the rows)
+                for i in range(n_cells):
+                    _lif_integrate(vb, refr, fired, v_inf_cell[i], i, decay[i], v_threshold[i], on, n_groups)
+            else:
+                for i in range(n_cells):
+                    _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], on, n_groups)
             for i in range(n_cells):
                 _lif_pull(vb, fired, in_pre, in_w, in_ptr[i], in_ptr[i + 1], i, masks, weights, n_groups)
             # electrode-fired cells deliver, per instance, in the order of its set
@@ -372,17 +420,17 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                     s = stim_list[k]
                     for e in range(indptr[s], indptr[s + 1]):
                         vb[post[e], l] += out_w[e]
-            # reset lane by lane (~11% of the lanes fire): a masked row store is slow on AMD
+            # reset: whole chunks of the rows of each fired cell (about half the cells fire in
+            # some lane of 32, and the same cells tick after tick: the branch predicts)
             for i in range(n_cells):
-                rest = fired[i]
-                while rest != 0:
-                    l = trailing_zeros(rest)
-                    rest &= rest - 1
-                    vb[i, l] = v_reset[i]
-                    refr[i, l] = refractory_ticks[i] - 1
-                    count[i, l] += 1
-                    if rec_spikes.shape[0] > 0:
-                        rec_spikes[t, b0 + l, i] = True
+                if fired[i] != 0:
+                    _lif_reset(vb, refr, count, fired[i], i, v_reset[i], refractory_ticks[i] - 1, n_groups)
+            if rec_spikes.shape[0] > 0:
+                for i in range(n_cells):
+                    rest = fired[i]
+                    while rest != 0:
+                        rec_spikes[t, b0 + trailing_zeros(rest), i] = True
+                        rest &= rest - 1
             if motor.shape[0] > 0:
                 # per set bit (~11% of the lanes): a 64-lane mask per listed cell costs more
                 total_l[:] = 0
