@@ -125,3 +125,71 @@ def test_rollout_threads_follow_the_robots_and_numba():
         assert ev.rollout_threads(100 * ev.ROBOTS_PER_THREAD) == 1
     finally:
         numba.set_num_threads(numba.config.NUMBA_NUM_THREADS)
+
+
+def _unread(brain) -> np.ndarray:
+    """(N,) bool: the cells a readout_only brain gives no input (cannot fire, not read)."""
+    read = np.zeros(brain.n_cells, bool)
+    read[brain.left] = read[brain.right] = True
+    return ~brain.can_fire & ~read
+
+
+@pytest.mark.parametrize("order", ["file", "synchronous"])
+def test_readout_only_brain_runs_in_int16_with_the_rule_s_motor(worm, order):
+    # a rollout's brain: no pushes into unread muscles, so every sum has a lasting bound and
+    # the state runs in int16; the motor and every other cell stay the per-instance rule's
+    rng = np.random.default_rng(11)
+    C = 3
+    weights = np.rint(worm.weight[None, :] * rng.uniform(0.5, 2.0, (C, worm.n_edges)))
+    cand = rng.permutation(np.repeat(np.arange(C), [8, 5, 10]))
+    brain = PopulationBrain(worm, weights, cand, order=order, readout_only=True)
+    assert brain.state.dtype == np.int16 and brain.cap <= np.iinfo(np.int16).max
+    assert brain._lane_post.size < worm.n_edges  # the unread muscles' inputs are dropped
+    unread = _unread(brain)
+    assert unread.any()
+    N = brain.n_cells
+    sets = [rng.choice(N, size=rng.integers(1, 12), replace=False) for _ in range(5)]
+    ptr = np.zeros(len(sets) + 1, np.int64)
+    np.cumsum([s.size for s in sets], out=ptr[1:])
+    fire_sets = (ptr, np.concatenate(sets).astype(np.int64))
+    ref = np.zeros((cand.size, N), np.int64)
+    n_fired = 0
+    for t in range(120):
+        active = rng.random(cand.size) < 0.8
+        choice = rng.integers(-1, len(sets), cand.size)
+        n_fired += int(np.count_nonzero(brain.can_fire & (np.abs(ref) > brain.threshold)))
+        want = _scalar_tick(brain, ref, active, fire_sets, choice)
+        got = brain.tick(active, fire_sets, choice)
+        np.testing.assert_array_equal(got, want, err_msg=f"motor at tick {t}")
+        acc = brain.acc
+        np.testing.assert_array_equal(acc[:, ~unread], ref[:, ~unread], err_msg=f"state at tick {t}")
+        assert not acc[:, unread].any()  # the unread muscles got nothing
+        assert np.abs(acc).max() <= brain.cap
+    assert brain.state.dtype == np.int16
+    assert n_fired > 1000
+
+
+def test_readout_only_state_set_past_its_int16_bound_widens(worm):
+    rng = np.random.default_rng(4)
+    weights = np.rint(worm.weight[None, :] * np.ones((2, 1)))
+    cand = np.repeat([0, 1], 8)
+    brain = PopulationBrain(worm, weights, cand, order="synchronous", readout_only=True)
+    assert brain.state.dtype == np.int16
+    big = rng.integers(-3000, 3000, (cand.size, brain.n_cells))
+    big[:, _unread(brain)] = 0
+    brain.acc = big  # the next tick's motor sums could pass int16
+    assert brain.state.dtype == np.int32
+    np.testing.assert_array_equal(brain.acc, big)
+    ptr, cells = np.array([0, 3]), np.array([1, 5, 9])
+    ref = big.astype(np.int64)
+    for t in range(20):
+        active = np.ones(cand.size, bool)
+        choice = np.zeros(cand.size, np.int64)
+        want = _scalar_tick(brain, ref, active, (ptr, cells), choice)
+        np.testing.assert_array_equal(brain.tick(active, (ptr, cells), choice), want, err_msg=f"motor at tick {t}")
+
+
+def test_full_brain_keeps_every_edge(worm):
+    brain = PopulationBrain(worm, np.rint(worm.weight)[None, :], np.zeros(8, np.int64))
+    assert brain.cap is None and brain._lane_post.size == worm.n_edges
+    assert brain.state.dtype == np.int32

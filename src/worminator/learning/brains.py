@@ -85,7 +85,7 @@ def _row_type(context, dtype):
 
 
 def _index(builder, value):
-    """A loaded cell index (int32 or int64) as i64."""
+    """A loaded cell index (int16, int32 or int64) as i64."""
     return value if value.type.width == 64 else builder.sext(value, ir.IntType(64))
 
 
@@ -251,9 +251,11 @@ def _tick_block(g, acc, block_cand, lane_inst, weight, threshold, fireable, indp
     n_union = 0
     for q in range(fireable.shape[0]):
         i = fireable[q]
-        if _row_threshold(a, fm, i, sc, threshold[i]):
-            union[g, n_union] = i
-            n_union += 1
+        # branch-free: which cells fire is a coin toss to the branch predictor (about half
+        # of the fireable cells fire in some lane per tick; the branch cost 13% of a tick)
+        fired = _row_threshold(a, fm, i, sc, threshold[i])
+        union[g, n_union] = i
+        n_union += fired
     # each lane's electrode set (each cell once) delivers to cells that did not fire there:
     # sm[s] marks the lanes whose set holds s, and each stimulated cell delivers once for
     # all its lanes
@@ -306,7 +308,7 @@ def tick_lanes(acc, block_cand, lane_inst, weight, threshold, fireable, indptr, 
     """One tick of every active instance, :func:`tick_population`'s rule with the instances
     of a candidate as lanes; inactive instances keep their state and read 0, 0.
 
-    acc (G, N, LANES) int32 or int64 in place: block g's instances (all of candidate block_cand[g]),
+    acc (G, N, LANES) int16, int32 or int64 in place: block g's instances (all of candidate block_cand[g]),
     lane_inst (G, LANES) the instance in each lane (-1: an empty lane); weight (C, E), indptr,
     post, threshold, left/right/reset_cells, set_ptr/set_cells, active (B,),
     choice (B,), motor (B, 2) out as :func:`tick_population`; fireable (F,) int64 the cells
@@ -365,10 +367,19 @@ class PopulationBrain:
     candidate; order / readout: as ``compile_network`` takes them (the readout must be
     busbice's muscle accumulators, read then reset); network: :func:`brain_network` of the
     same connectome, order and readout, when already compiled.
+
+    readout_only: only what the motor readout can see is kept: cells that cannot fire and
+    are not read (muscles outside the readout) get no input, so their accumulators stay as
+    they were (``acc`` shows them so), while every other cell and the motor output are the
+    rule's, bit for bit. Their inputs were the only unbounded sums (a read muscle is reset
+    after each read), so every accumulator then has a bound that holds for ever
+    (:attr:`cap`), and the state runs in int16 where that bound fits: half the memory a
+    tick moves, and ~5% fewer pushes. What a learning rollout uses; the full rule is kept
+    for callers that read every cell.
     """
 
     def __init__(self, connectome: Connectome, weights: np.ndarray, cand: np.ndarray, *, order: str = "file",
-                 readout: str = "auto", network=None) -> None:
+                 readout: str = "auto", network=None, readout_only: bool = False) -> None:
         net = brain_network(connectome, order=order, readout=readout) if network is None else network
         ro = net.readout
         if ro is None:
@@ -422,7 +433,48 @@ class PopulationBrain:
         self._per_tick = 2 * int(in_sum.max(initial=0))
         self._headroom = np.iinfo(np.int32).max // max(self.left.size, self.right.size, 1)
         self._bound = 0
-        self._allocate(np.int32 if self._per_tick <= self._headroom else np.int64, (G, N))
+        # the edges the lane kernel pushes: all, or (readout_only) those into cells that can
+        # fire or are read
+        keep = np.ones(net.post.size, np.bool_)
+        #: readout_only: a bound on every accumulator and motor sum after any tick from a
+        #: state within it (None: no such bound, or not readout_only)
+        self.cap = None
+        if readout_only:
+            read = np.zeros(N, np.bool_)
+            read[self.left] = read[self.right] = True
+            keep = self.can_fire[net.post] | read[net.post]
+            self.cap = self._static_cap(keep, read)
+        self._lane_indptr = np.zeros(N + 1, np.int64)
+        np.cumsum(np.bincount(np.repeat(np.arange(N), np.diff(net.indptr))[keep], minlength=N),
+                  out=self._lane_indptr[1:])
+        self._keep = keep
+        small = self.cap is not None and self.cap <= np.iinfo(np.int16).max
+        self._allocate(np.int16 if small else np.int32 if self._per_tick <= self._headroom else np.int64, (G, N))
+
+    def _static_cap(self, keep: np.ndarray, read: np.ndarray) -> int | None:
+        """A bound on every |accumulator| and |motor sum| after any tick that starts from
+        states within it, with only ``keep``'s edges pushed (None where a kept cell has no
+        bound: one that cannot fire, is read and is not reset after the read).
+
+        Per tick a cell receives at most twice the sum of its |in-weights| (its sources
+        firing and stimulated): in_i. A cell that fires restarts from zero, so it ends
+        within in_i; one that does not started within max(threshold_i, 0), so it ends
+        within that + in_i; a read muscle starts each tick from zero (the reset after the
+        read), so it is read within in_i, and the motor sums within the sum of their cells'.
+        """
+        N = self.n_cells
+        reset = np.zeros(N, np.bool_)
+        reset[self.reset_cells] = True
+        if np.any(read & ~self.can_fire & ~reset):
+            return None
+        post = self.network.post[keep]
+        abs_w = np.abs(self.weight[:, keep])
+        per_tick = np.zeros((abs_w.shape[0], N))
+        for c, row in enumerate(abs_w):
+            per_tick[c] = 2 * np.bincount(post, weights=row, minlength=N)
+        cell = per_tick + np.where(self.can_fire, np.maximum(self.threshold, 0), 0)[None, :]
+        motor = max(cell[:, self.left].sum(axis=1).max(initial=0), cell[:, self.right].sum(axis=1).max(initial=0))
+        return int(max(cell.max(initial=0), motor, np.abs(self.threshold).max(initial=0)))
 
     def _allocate(self, dtype, shape, state: np.ndarray | None = None) -> None:
         """The lane state (and its masks) in ``dtype``, holding ``state`` (else zeros)."""
@@ -432,10 +484,11 @@ class PopulationBrain:
         # the lane kernel reads weights and targets as narrow as they fit (int16 where they
         # can, else the state's width: a weight is at most a tick's input, so it fits where
         # the state does): a block's working set stays in L1
-        narrow = np.int16 if dtype == np.int32 else np.int64
+        narrow = np.int16 if dtype in (np.int16, np.int32) else np.int64
         fits = np.abs(self.weight).max(initial=0) <= np.iinfo(np.int16).max
-        self._lane_weight = self.weight.astype(narrow if fits else dtype)
-        self._lane_post = self.network.post.astype(narrow if self.n_cells <= np.iinfo(np.int16).max else dtype)
+        self._lane_weight = np.ascontiguousarray(self.weight[:, self._keep].astype(narrow if fits else dtype))
+        self._lane_post = self.network.post[self._keep].astype(narrow if self.n_cells <= np.iinfo(np.int16).max
+                                                               else dtype)
         self._smask = np.zeros((G, N, LANES), dtype)
         self._scratch = np.zeros((G, 3, LANES), dtype)
 
@@ -448,6 +501,12 @@ class PopulationBrain:
     def acc(self, value: np.ndarray) -> None:
         value = np.asarray(value, np.int64)
         self._bound = int(np.abs(value).max(initial=0))
+        # the next tick's sums from such a state: cells within it plus their inputs, the
+        # motor sums within each read cell's (and after that tick, ``cap`` again)
+        if self.state.dtype == np.int16 and (self._bound * max(self.left.size, self.right.size, 1) + self.cap
+                                             > np.iinfo(np.int16).max):
+            # outside the int16 bound: the int32 rule from here on (its bound grows per tick)
+            self._allocate(np.int32, self.state.shape[:2], self.state)
         if self.state.dtype != np.int64 and self._bound + self._per_tick > self._headroom:
             self._allocate(np.int64, self.state.shape[:2], self.state)
         self.state[self._block_of, :, self._lane_of] = value
@@ -457,6 +516,8 @@ class PopulationBrain:
         (at least 1) may run in the state's dtype before it must widen; widens to int64
         first where not even one could run in int32. A caller ticking the brain itself
         (:func:`worminator.learning.episode_kernel.run_episode`) runs that many, then asks again."""
+        if self.state.dtype == np.int16:
+            return int(n_ticks)  # every tick stays within ``cap`` (the state started within it)
         if self.state.dtype != np.int64 and self._bound + self._per_tick > self._headroom:
             self._allocate(np.int64, self.state.shape[:2], self.state)
         n = int(n_ticks)
@@ -472,7 +533,7 @@ class PopulationBrain:
         again after :meth:`reserve` (the state may have widened)."""
         ptr, cells = fire_sets
         return (self.state, self.block_cand, self.lane_inst, self._lane_weight, self.threshold, self._fireable,
-                self.network.indptr, self._lane_post, self.synchronous, self.left, self.right, self.reset_cells,
+                self._lane_indptr, self._lane_post, self.synchronous, self.left, self.right, self.reset_cells,
                 ptr, cells, self._fmask, self._smask, self._union, self._mark, self._stim_list, self._scratch,
                 self.motor)
 
@@ -501,7 +562,7 @@ class PopulationBrain:
         kernel = tick_lanes_parallel if many else tick_lanes
         self.reserve(1)
         kernel(self.state, self.block_cand, self.lane_inst, self._lane_weight, self.threshold, self._fireable,
-               self.network.indptr, self._lane_post, self.synchronous, self.left, self.right, self.reset_cells,
+               self._lane_indptr, self._lane_post, self.synchronous, self.left, self.right, self.reset_cells,
                active, ptr, cells, np.ascontiguousarray(choice, np.int64), self._fmask, self._smask,
                self._union, self._mark, self._stim_list, self._scratch, self.motor)
         return self.motor

@@ -232,8 +232,11 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
 
     def brain_for(a: int, b: int) -> PopulationBrain:
         own, local = np.unique(row_c[a:b], return_inverse=True)
+        # compiled episodes read the brains' motor output alone: readout_only drops the pushes
+        # into unread muscles and runs the state in int16 where its bound fits (the period
+        # loop, the reference, keeps every cell's accumulator)
         return PopulationBrain(connectome, weights[own], local, order=task.order, readout=task.readout,
-                               network=network)
+                               network=network, readout_only=compiled)
 
     if compiled:
         # a world's robots run in chunks of whole candidates, ROBOTS_PER_CALL robots or so
