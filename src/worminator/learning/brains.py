@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import numba as nb
 import numpy as np
+import scipy.sparse
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
@@ -428,9 +429,12 @@ class PopulationBrain:
         # on every |accumulator|) grows by that per tick, and the state widens to int64
         # before a tick that could pass the headroom.
         abs_w = np.abs(self.weight)
-        in_sum = np.zeros(1) if not abs_w.size else np.array(
-            [np.bincount(net.post, weights=row, minlength=N).max() for row in abs_w])
-        self._per_tick = 2 * int(in_sum.max(initial=0))
+        # (C, N) each candidate's sums of |in-weights| per cell: one sparse product (a
+        # bincount per candidate cost ~0.3 ms each, in every chunk's brain)
+        into = scipy.sparse.csr_matrix((np.ones(net.post.size), (np.arange(net.post.size), net.post)),
+                                       shape=(net.post.size, N))
+        self._in_sum = np.asarray((into.T @ abs_w.T).T) if abs_w.size else np.zeros((abs_w.shape[0], N))
+        self._per_tick = 2 * int(self._in_sum.max(initial=0))
         self._headroom = np.iinfo(np.int32).max // max(self.left.size, self.right.size, 1)
         self._bound = 0
         # the edges the lane kernel pushes: all, or (readout_only) those into cells that can
@@ -443,7 +447,7 @@ class PopulationBrain:
             read = np.zeros(N, np.bool_)
             read[self.left] = read[self.right] = True
             keep = self.can_fire[net.post] | read[net.post]
-            self.cap = self._static_cap(keep, read)
+            self.cap = self._static_cap(read)
         self._lane_indptr = np.zeros(N + 1, np.int64)
         np.cumsum(np.bincount(np.repeat(np.arange(N), np.diff(net.indptr))[keep], minlength=N),
                   out=self._lane_indptr[1:])
@@ -451,10 +455,11 @@ class PopulationBrain:
         small = self.cap is not None and self.cap <= np.iinfo(np.int16).max
         self._allocate(np.int16 if small else np.int32 if self._per_tick <= self._headroom else np.int64, (G, N))
 
-    def _static_cap(self, keep: np.ndarray, read: np.ndarray) -> int | None:
+    def _static_cap(self, read: np.ndarray) -> int | None:
         """A bound on every |accumulator| and |motor sum| after any tick that starts from
-        states within it, with only ``keep``'s edges pushed (None where a kept cell has no
-        bound: one that cannot fire, is read and is not reset after the read).
+        states within it, pushing only the edges into cells that can fire or are ``read``
+        (None where a read cell has no bound: one that cannot fire and is not reset after
+        the read).
 
         Per tick a cell receives at most twice the sum of its |in-weights| (its sources
         firing and stimulated): in_i. A cell that fires restarts from zero, so it ends
@@ -467,11 +472,10 @@ class PopulationBrain:
         reset[self.reset_cells] = True
         if np.any(read & ~self.can_fire & ~reset):
             return None
-        post = self.network.post[keep]
-        abs_w = np.abs(self.weight[:, keep])
-        per_tick = np.zeros((abs_w.shape[0], N))
-        for c, row in enumerate(abs_w):
-            per_tick[c] = 2 * np.bincount(post, weights=row, minlength=N)
+        # the kept edges' sums: the full sums less the dropped edges' (whose targets are
+        # exactly the dropped cells, so theirs are the full sums' columns there, zeroed)
+        per_tick = 2 * self._in_sum
+        per_tick[:, ~(self.can_fire | read)] = 0.0
         cell = per_tick + np.where(self.can_fire, np.maximum(self.threshold, 0), 0)[None, :]
         motor = max(cell[:, self.left].sum(axis=1).max(initial=0), cell[:, self.right].sum(axis=1).max(initial=0))
         return int(max(cell.max(initial=0), motor, np.abs(self.threshold).max(initial=0)))
