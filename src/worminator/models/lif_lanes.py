@@ -285,6 +285,29 @@ def _lif_reset(typingctx, v, refractory, count, bits, i, v_reset, refractory_new
 
 
 @intrinsic
+def _lane_scatter_add(typingctx, v, lane, post, amount, lo, hi):
+    """v[post[k], lane] += amount[k] for k in lo..hi-1, in order (v: a 2D C-contiguous block;
+    post: valid, non-negative cell numbers). An electrode-fired cell's delivery in one lane:
+    numba's ``v[post[e], l] += amount[e]`` adds negative-index wraparound on both indices."""
+    sig = types.void(v, lane, post, amount, lo, hi)
+
+    def codegen(context, builder, sig, args):
+        v_a, p_a, a_a = (context.make_array(sig.args[k])(context, builder, args[k]) for k in (0, 2, 3))
+        el = context.get_data_type(sig.args[0].dtype)
+        row = cgutils.unpack_tuple(builder, v_a.strides)[0]
+        base = builder.gep(builder.bitcast(v_a.data, ir.IntType(8).as_pointer()),
+                           [builder.mul(args[1], ir.Constant(_I64, context.get_abi_sizeof(el)))])
+        with cgutils.for_range(builder, builder.sub(args[5], args[4])) as loop:
+            k = builder.add(args[4], loop.index)
+            off = builder.mul(builder.load(builder.gep(p_a.data, [k])), row)
+            ptr = builder.bitcast(builder.gep(base, [off]), el.as_pointer())
+            builder.store(builder.fadd(builder.load(ptr), builder.load(builder.gep(a_a.data, [k]))), ptr)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
 def lif_integrate_cells(typingctx, v, refractory, v_inf, decay, threshold, i0):
     """The row kernel's integrate and threshold for cells i0..i0+CHUNK-1 of one instance
     (1D contiguous arrays, at least i0 + CHUNK long): refractory cells count down and hold
@@ -418,8 +441,7 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                                        stim_list)
                 for k in range(n_stim):
                     s = stim_list[k]
-                    for e in range(indptr[s], indptr[s + 1]):
-                        vb[post[e], l] += out_w[e]
+                    _lane_scatter_add(vb, l, post, out_w, indptr[s], indptr[s + 1])
             # reset: whole chunks of the rows of each fired cell (about half the cells fire in
             # some lane of 32, and the same cells tick after tick: the branch predicts)
             for i in range(n_cells):
