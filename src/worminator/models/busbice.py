@@ -72,6 +72,8 @@ class BusbiceModel(NeuronModel):
     name: ClassVar[str] = "busbice"
     primary: ClassVar[str] = "acc"
     primary_dtype: ClassVar[Any] = np.int64
+    #: the compiled closed loop ticks it in loop.fused from Simulation.busbice_plan
+    period_loop: ClassVar[str | None] = "fused"
 
     def __init__(self, order: str = "file", dtype=np.int64) -> None:
         if order not in ORDERS:
@@ -362,29 +364,41 @@ def _pull(builder, start, fmask_a, mty, pre_a, w_a, lo, hi):
 
 
 @intrinsic
-def _lanes_threshold(typingctx, a, fired, fmask, active, i, threshold, can_fire, headroom):
-    """fired[i] = bits of the active lanes with |a[i]| > threshold (none unless can_fire),
-    fmask[i] the same lanes as all-ones elements (see _pull).
-    Returns 1 if some active lane has |a[i]| > headroom (compared unsigned: |min| counts),
-    else 0 (an idle lane does not tick, so it cannot overflow)."""
-    sig = types.int64(a, fired, fmask, active, i, threshold, can_fire, headroom)
+def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
+    """The threshold pass over every cell i of the block: fired[i] = bits of the active
+    lanes with |a[i]| > thr[i], fmask[i] the same lanes as all-ones elements (see _pull).
+    thr (N,) in a's dtype; a cell that may not fire has thr = a's max (|a| never exceeds it).
+    Returns 1 if some active lane of some cell has |a| > headroom (compared unsigned: |min|
+    counts), else 0 (an idle lane does not tick, so it cannot overflow).
+
+    One loop in LLVM rather than a call per cell: the overflow guard is then a running
+    unsigned max per lane, kept in registers and compared once per tick, where a compare,
+    pack and test per cell cost about as much as the threshold itself."""
+    sig = types.int64(a, fired, fmask, active, thr, headroom)
 
     def codegen(context, builder, sig, args):
         a_a = context.make_array(sig.args[0])(context, builder, args[0])
         f_a = context.make_array(sig.args[1])(context, builder, args[1])
         m_a = context.make_array(sig.args[2])(context, builder, args[2])
-        act, i, can = args[3], args[4], args[6]
+        t_a = context.make_array(sig.args[4])(context, builder, args[4])
         sv = _lanes(context, sig.args[0].dtype)
         mv = _lanes(context, sig.args[2].dtype)
-        thr = context.cast(builder, args[5], sig.args[5], sig.args[0].dtype)
-        hr = context.cast(builder, args[7], sig.args[7], sig.args[0].dtype)
-        v = _vload(builder, _row_ptr(builder, a_a, i, sv))
-        av = builder.select(builder.icmp_signed("<", v, _zeros(sv)), builder.sub(_zeros(sv), v), v)
-        fl = builder.and_(builder.icmp_signed(">", av, _splat(builder, thr, sv)), _bits(builder, act))
-        fl = builder.and_(fl, _splat(builder, can, _MASK))
-        builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [i]))
-        _vstore(builder, builder.sext(fl, mv), _row_ptr(builder, m_a, i, mv))
-        bad = builder.and_(builder.icmp_unsigned(">", av, _splat(builder, hr, sv)), _bits(builder, act))
+        hr = context.cast(builder, args[5], sig.args[5], sig.args[0].dtype)
+        on = _bits(builder, args[3])
+        widest = cgutils.alloca_once(builder, sv)  # running unsigned max of |a|, promoted to registers
+        builder.store(_zeros(sv), widest)
+        n = cgutils.unpack_tuple(builder, a_a.shape)[0]
+        with cgutils.for_range(builder, n) as loop:
+            i = loop.index
+            v = _vload(builder, _row_ptr(builder, a_a, i, sv))
+            av = builder.select(builder.icmp_signed("<", v, _zeros(sv)), builder.sub(_zeros(sv), v), v)
+            thr = _splat(builder, builder.load(builder.gep(t_a.data, [i])), sv)
+            fl = builder.and_(builder.icmp_signed(">", av, thr), on)
+            builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [i]))
+            _vstore(builder, builder.sext(fl, mv), _row_ptr(builder, m_a, i, mv))
+            w = builder.load(widest)
+            builder.store(builder.select(builder.icmp_unsigned(">", av, w), av, w), widest)
+        bad = builder.and_(builder.icmp_unsigned(">", builder.load(widest), _splat(builder, hr, sv)), on)
         bad = builder.bitcast(bad, _I64)
         return builder.zext(builder.icmp_unsigned("!=", bad, ir.Constant(_I64, 0)), _I64)
 
@@ -660,10 +674,11 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
     n_inst = n_lane_instances(accT, lanes)
     # thresholds and headroom clipped into the state's range (same comparisons on |a|)
     top = np.iinfo(accT.dtype).max
+    # (a cell that may not fire gets the top: |a| <= top, or negative for |min|, never exceeds it)
     thr = np.empty(n_cells, dtype=accT.dtype)
     for i in range(n_cells):
         x = min(threshold[i], top)
-        thr[i] = max(x, -top)
+        thr[i] = max(x, -top) if can_fire[i] else top
     room = max(min(headroom, top), 0)
     # Scratch allocated once per call, not per block: a one-tick call (the closed loop)
     # would otherwise spend more on allocating and zeroing than on the tick. The closed
@@ -760,10 +775,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                 if (act >> l) & 1:
                     a[clamp_cell[k], l] = clamp_value[k]
         # 1. fired lanes of every cell, and the overflow guard
-        bad = headroom < 0
-        for i in range(n_cells):
-            bad |= _lanes_threshold(a, fired, fmask, act, i, thr[i], can_fire[i], room) != 0
-        if bad:
+        if (_lanes_threshold(a, fired, fmask, act, thr, room) != 0) | (headroom < 0):
             for i in range(n_cells):
                 for l in range(n_lanes):
                     v = a[i, l]
