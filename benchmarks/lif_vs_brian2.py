@@ -48,6 +48,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import FOOD, TOUCH, Timer, load_after, load_connectome, machine_line, ratio  # noqa: E402
 
 MODES = ("numpy", "cython", "cpp_standalone")
+#: issue 10, section 5: ours at least this many times Brian2's best mode (wall time, medians)
+TARGETS = {1: 3.0, 64: 10.0, 1024: 10.0}
 
 
 # -- the input ------------------------------------------------------------------------------
@@ -320,9 +322,16 @@ def main(argv=None) -> int:
                 row["best_brian2_mode"] = best_mode
                 row["ratio_to_best"] = row["brian2"][best_mode]["ratio"]
                 row["cpu_ratio_to_best"] = row["brian2"][best_mode]["cpu_ratio"]
+                target = TARGETS.get(B)
+                row["target_ratio"] = target
+                row["target_met"] = None if target is None or row["ratio_to_best"] is None else \
+                    row["ratio_to_best"] >= target
+                verdict = "" if target is None else (
+                    f"; issue 10 section 5 asks >= {target:g}x: "
+                    + {True: "met", False: "NOT met", None: "no verdict (spikes differ)"}[row["target_met"]])
                 print(f"B={B:5d}  => ours vs Brian2's best ({best_mode}): "
                       f"{ratio(brian_timers[best_mode], timer, row['brian2'][best_mode]['identical'])}; CPU: "
-                      f"{ratio(brian_cpu[best_mode], our_cpu, row['brian2'][best_mode]['identical'])}")
+                      f"{ratio(brian_cpu[best_mode], our_cpu, row['brian2'][best_mode]['identical'])}{verdict}")
             results.append(row)
     finally:
         shutil.rmtree(workroot, ignore_errors=True)
