@@ -134,16 +134,21 @@ def _unread(brain) -> np.ndarray:
     return ~brain.can_fire & ~read
 
 
-@pytest.mark.parametrize("order", ["file", "synchronous"])
-def test_readout_only_brain_runs_in_int16_with_the_rule_s_motor(worm, order):
+@pytest.mark.parametrize(("order", "counts"), [("file", [8, 5, 10]), ("synchronous", [8, 5, 10]),
+                                               ("synchronous", [8, 3, 8])])
+def test_readout_only_brain_runs_in_int16_with_the_rule_s_motor(worm, order, counts):
     # a rollout's brain: no pushes into unread muscles, so every sum has a lasting bound and
-    # the state runs in int16; the motor and every other cell stay the per-instance rule's
+    # the state runs in int16, two candidates' 8-lane blocks interleaved in 16 lanes (three
+    # blocks: the last pair's second half empty); the motor and every other cell stay the
+    # per-instance rule's
     rng = np.random.default_rng(11)
-    C = 3
+    C = len(counts)
     weights = np.rint(worm.weight[None, :] * rng.uniform(0.5, 2.0, (C, worm.n_edges)))
-    cand = rng.permutation(np.repeat(np.arange(C), [8, 5, 10]))
+    cand = rng.permutation(np.repeat(np.arange(C), counts))
     brain = PopulationBrain(worm, weights, cand, order=order, readout_only=True)
     assert brain.state.dtype == np.int16 and brain.cap <= np.iinfo(np.int16).max
+    assert brain.state.shape[2] == brains.WIDE_LANES
+    assert brain.state.shape[0] == (len(lane_blocks(cand)[0]) + 1) // 2
     assert brain._lane_post.size < worm.n_edges  # the unread muscles' inputs are dropped
     unread = _unread(brain)
     assert unread.any()
@@ -178,7 +183,7 @@ def test_readout_only_state_set_past_its_int16_bound_widens(worm):
     big = rng.integers(-3000, 3000, (cand.size, brain.n_cells))
     big[:, _unread(brain)] = 0
     brain.acc = big  # the next tick's motor sums could pass int16
-    assert brain.state.dtype == np.int32
+    assert brain.state.dtype == np.int32 and brain.state.shape[2] == LANES
     np.testing.assert_array_equal(brain.acc, big)
     ptr, cells = np.array([0, 3]), np.array([1, 5, 9])
     ref = big.astype(np.int64)

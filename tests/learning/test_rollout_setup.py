@@ -57,3 +57,37 @@ def test_chunks_taken_by_threads_give_the_one_call_measures(monkeypatch):
     for k in whole:
         np.testing.assert_array_equal(chunked[k], whole[k], err_msg=k)
     assert np.any(whole["distance_m"] > 0)
+
+
+def test_compiled_rollout_brains_run_in_int16_and_give_the_period_loop_s_measures(monkeypatch):
+    # the compiled rollout's brains are readout_only: the chemotaxis preset's sums fit int16,
+    # so they tick two candidates per 16-lane block; the period loop (every cell kept, int32)
+    # is the reference
+    from worminator.connectome import load
+    from worminator.learning import brains
+    from worminator.learning import evaluate as ev
+    from worminator.learning.params import ParameterSpace
+    from worminator.learning.tasks import load_task
+
+    worm = load()
+    task = load_task("chemotaxis").replace(episode_s=10.0)
+    space = ParameterSpace.from_spec(task.space, worm)
+    X = np.vstack([space.x0(), np.random.default_rng(3).uniform(0.5, 2.5, (2, space.dim))])
+    weights = space.weights(worm, X)
+    starts = task.train_starts[:5]
+    built = []
+
+    class Recorded(brains.PopulationBrain):
+        def __init__(self, *args, **kwargs):
+            super().__init__(*args, **kwargs)
+            built.append((kwargs.get("readout_only", False), self.state.dtype, self.state.shape[2]))
+
+    monkeypatch.setattr(ev, "PopulationBrain", Recorded)
+    fast = ev.rollout(task, worm, weights, starts, threads=1, compiled=True)
+    assert built and all(b == (True, np.int16, brains.WIDE_LANES) for b in built)
+    built.clear()
+    slow = ev.rollout(task, worm, weights, starts, threads=1, compiled=False)
+    assert built and all(not ro and dtype == np.int32 for ro, dtype, _ in built)
+    for k in fast:
+        np.testing.assert_array_equal(fast[k], slow[k], err_msg=k)
+    assert np.any(fast["distance_m"] > 0)

@@ -75,6 +75,11 @@ def tick_population(acc, cand, weight, threshold, can_fire, indptr, post, synchr
 #: (a generation's S starts of a candidate are S lanes). 8 int64 lanes are two AVX2
 #: registers; a compile-time constant so numba unrolls and vectorises the lane loops.
 LANES = 8
+#: lanes of an int16 state: two candidates' 8-lane blocks interleaved in one AVX2 register
+#: (lane 2k the first's lane k, 2k+1 the second's). Only ~40% of a block's lanes fire with
+#: a fired cell, and two candidates' 16 lanes push 39% fewer rows than their two 8-lane
+#: blocks (64 x 8 chemotaxis generation: 2,878 edges a tick against 2 x 2,363)
+WIDE_LANES = 2 * LANES
 
 
 # The lane rows are spelled as LLVM vectors: numba's loops over LANES stay scalar (LLVM
@@ -82,7 +87,20 @@ LANES = 8
 
 
 def _row_type(context, dtype):
-    return ir.VectorType(context.get_data_type(dtype), LANES)
+    """A lane row: LANES elements, WIDE_LANES for an int16 state."""
+    el = context.get_data_type(dtype)
+    return ir.VectorType(el, WIDE_LANES if getattr(el, "width", 0) == 16 else LANES)
+
+
+def _weight_row(context, builder, w_a, e, wtype, atype, vt):
+    """Edge e's weight in every lane: w[e] broadcast, or for an int16 state with int32
+    weights, the (first, second) int16 pair packed in w[e] broadcast as 32-bit lanes, so the
+    even lanes read the first candidate's weight and the odd lanes the second's."""
+    raw = builder.load(builder.gep(w_a.data, [e]))
+    if vt.element.width == 16 and wtype.bitwidth == 32:
+        pairs = ir.VectorType(ir.IntType(32), vt.count // 2)
+        return builder.bitcast(splat(builder, raw, pairs), vt)
+    return splat(builder, context.cast(builder, raw, wtype, atype), vt)
 
 
 def _index(builder, value):
@@ -102,15 +120,16 @@ def _row_threshold(typingctx, a, fm, i, on, thr):
         o_a = context.make_array(sig.args[3])(context, builder, args[3])
         i = args[2]
         vt = _row_type(context, sig.args[0].dtype)
-        zero = ir.Constant(vt, [0] * LANES)
+        zero = ir.Constant(vt, [0] * vt.count)
         thr = context.cast(builder, args[4], sig.args[4], sig.args[0].dtype)
         v = vload(builder, row_ptr(builder, a_a, i, vt))
         av = builder.select(builder.icmp_signed("<", v, zero), builder.sub(zero, v), v)
         m = builder.and_(builder.sext(builder.icmp_signed(">", av, splat(builder, thr, vt)), vt),
                          vload(builder, builder.bitcast(o_a.data, vt.as_pointer())))
         vstore(builder, m, row_ptr(builder, m_a, i, vt))
-        bits = builder.bitcast(builder.icmp_signed("!=", m, zero), ir.IntType(LANES))
-        return builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(ir.IntType(LANES), 0)), ir.IntType(64))
+        bits = builder.bitcast(builder.icmp_signed("!=", m, zero), ir.IntType(vt.count))
+        return builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(ir.IntType(vt.count), 0)),
+                            ir.IntType(64))
 
     return sig, codegen
 
@@ -130,20 +149,19 @@ def _row_push(typingctx, a, fm, j, lo, hi, post, w, synchronous):
         j, lo, hi, sync = args[2], args[3], args[4], args[7]
         vt = _row_type(context, sig.args[0].dtype)
         fj = vload(builder, row_ptr(builder, m_a, j, vt))
-        ones = ir.Constant(vt, [-1] * LANES)
+        ones = ir.Constant(vt, [-1] * vt.count)
 
         def deliver(file_order):
             with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
                 e = builder.add(lo, loop.index)
                 i = _index(builder, builder.load(builder.gep(post_a.data, [e])))
-                we = context.cast(builder, builder.load(builder.gep(w_a.data, [e])), sig.args[6].dtype,
-                                  sig.args[0].dtype)
+                wv = _weight_row(context, builder, w_a, e, sig.args[6].dtype, sig.args[0].dtype, vt)
                 mask = fj
                 if file_order:  # the target's fired lanes only when j is later than it
                     not_fi = builder.xor(vload(builder, row_ptr(builder, m_a, i, vt)), ones)
                     mask = builder.and_(fj, builder.select(builder.icmp_signed(">", j, i), ones, not_fi))
                 p = row_ptr(builder, a_a, i, vt)
-                vstore(builder, builder.add(vload(builder, p), builder.and_(splat(builder, we, vt), mask)), p)
+                vstore(builder, builder.add(vload(builder, p), builder.and_(wv, mask)), p)
 
         # two loops, so the synchronous one reads no target masks
         with builder.if_else(sync) as (then, otherwise):
@@ -171,15 +189,14 @@ def _row_stim(typingctx, a, fm, sm, s, lo, hi, post, w):
         s, lo, hi = args[3], args[4], args[5]
         vt = _row_type(context, sig.args[0].dtype)
         ss = vload(builder, row_ptr(builder, s_a, s, vt))
-        ones = ir.Constant(vt, [-1] * LANES)
+        ones = ir.Constant(vt, [-1] * vt.count)
         with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
             e = builder.add(lo, loop.index)
             i = _index(builder, builder.load(builder.gep(post_a.data, [e])))
-            we = context.cast(builder, builder.load(builder.gep(w_a.data, [e])), sig.args[7].dtype,
-                              sig.args[0].dtype)
+            wv = _weight_row(context, builder, w_a, e, sig.args[7].dtype, sig.args[0].dtype, vt)
             mask = builder.and_(ss, builder.xor(vload(builder, row_ptr(builder, m_a, i, vt)), ones))
             p = row_ptr(builder, a_a, i, vt)
-            vstore(builder, builder.add(vload(builder, p), builder.and_(splat(builder, we, vt), mask)), p)
+            vstore(builder, builder.add(vload(builder, p), builder.and_(wv, mask)), p)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -196,7 +213,7 @@ def _row_sum(typingctx, dst, row, a, cells):
         c_a = context.make_array(sig.args[3])(context, builder, args[3])
         vt = _row_type(context, sig.args[0].dtype)
         n = cgutils.unpack_tuple(builder, c_a.shape)[0]
-        total = cgutils.alloca_once_value(builder, ir.Constant(vt, [0] * LANES))
+        total = cgutils.alloca_once_value(builder, ir.Constant(vt, [0] * vt.count))
         with cgutils.for_range(builder, n) as loop:
             c = _index(builder, builder.load(builder.gep(c_a.data, [loop.index])))
             builder.store(builder.add(builder.load(total), vload(builder, row_ptr(builder, a_a, c, vt))), total)
@@ -216,7 +233,7 @@ def _row_clear(typingctx, a, i, m, k):
         m_a = context.make_array(sig.args[2])(context, builder, args[2])
         vt = _row_type(context, sig.args[0].dtype)
         p = row_ptr(builder, a_a, args[1], vt)
-        mk = builder.xor(vload(builder, row_ptr(builder, m_a, args[3], vt)), ir.Constant(vt, [-1] * LANES))
+        mk = builder.xor(vload(builder, row_ptr(builder, m_a, args[3], vt)), ir.Constant(vt, [-1] * vt.count))
         vstore(builder, builder.and_(vload(builder, p), mk), p)
         return context.get_dummy_value()
 
@@ -227,7 +244,8 @@ def _row_clear(typingctx, a, i, m, k):
 def _tick_block(g, acc, block_cand, lane_inst, weight, threshold, fireable, indptr, post, synchronous, left,
                 right, reset_cells, active, set_ptr, set_cells, choice, fmask, smask, union, mark, stim_list, scratch,
                 motor):
-    """Block g's tick: its LANES instances (one candidate) at once (see :func:`tick_lanes`)."""
+    """Block g's tick: its lanes' instances (one candidate, or two interleaved) at once
+    (see :func:`tick_lanes`)."""
     a = acc[g]
     fm = fmask[g]
     w = weight[block_cand[g]]
@@ -235,7 +253,7 @@ def _tick_block(g, acc, block_cand, lane_inst, weight, threshold, fireable, indp
     tl = scratch[g, 1]  # motor sums, in the state's dtype (PopulationBrain keeps them in range)
     tr = scratch[g, 2]
     n_on = 0
-    for lane in range(LANES):
+    for lane in range(lane_inst.shape[1]):
         b = lane_inst[g, lane]
         on[lane] = 0
         if b >= 0:
@@ -264,7 +282,7 @@ def _tick_block(g, acc, block_cand, lane_inst, weight, threshold, fireable, indp
     sl = stim_list[g]
     sm = smask[g]
     n_stim = 0
-    for lane in range(LANES):
+    for lane in range(lane_inst.shape[1]):
         if on[lane] == 0:
             continue
         k = choice[lane_inst[g, lane]]
@@ -281,7 +299,7 @@ def _tick_block(g, acc, block_cand, lane_inst, weight, threshold, fireable, indp
         c = sl[q]
         mk[c] = False
         _row_stim(a, fm, sm, c, indptr[c], indptr[c + 1], post, w)
-        for lane in range(LANES):
+        for lane in range(lane_inst.shape[1]):
             sm[c, lane] = 0
     # fired cells restart from zero, then deliver, each weight read once for all lanes;
     # in file order a fired target keeps only what comes from cells later in the sweep
@@ -296,7 +314,7 @@ def _tick_block(g, acc, block_cand, lane_inst, weight, threshold, fireable, indp
     _row_sum(sc, 2, a, right)
     for q in range(reset_cells.shape[0]):
         _row_clear(a, reset_cells[q], sc, 0)
-    for lane in range(LANES):
+    for lane in range(lane_inst.shape[1]):
         if on[lane]:
             b = lane_inst[g, lane]
             motor[b, 0] = tl[lane]
@@ -309,12 +327,14 @@ def tick_lanes(acc, block_cand, lane_inst, weight, threshold, fireable, indptr, 
     """One tick of every active instance, :func:`tick_population`'s rule with the instances
     of a candidate as lanes; inactive instances keep their state and read 0, 0.
 
-    acc (G, N, LANES) int16, int32 or int64 in place: block g's instances (all of candidate block_cand[g]),
-    lane_inst (G, LANES) the instance in each lane (-1: an empty lane); weight (C, E), indptr,
+    acc (G, N, L) int16, int32 or int64 in place: block g's instances (all of candidate block_cand[g]),
+    lane_inst (G, L) the instance in each lane (-1: an empty lane), L = LANES, or WIDE_LANES
+    for int16 (two candidates interleaved); weight (C, E) (for int16: (G, E) int32, block g's
+    two candidates' int16 weights packed per edge), indptr,
     post, threshold, left/right/reset_cells, set_ptr/set_cells, active (B,),
     choice (B,), motor (B, 2) out as :func:`tick_population`; fireable (F,) int64 the cells
-    that can fire (ascending); scratch: fmask (G, N, LANES)
-    and scratch (G, 3, LANES) of acc's dtype, smask (G, N, LANES) of acc's dtype (all 0),
+    that can fire (ascending); scratch: fmask (G, N, L)
+    and scratch (G, 3, L) of acc's dtype, smask (G, N, L) of acc's dtype (all 0),
     union/stim_list (G, N) int64, mark (G, N) bool (all False). The caller keeps every
     accumulator and motor sum inside acc's dtype.
     """
@@ -411,17 +431,6 @@ class PopulationBrain:
         self.synchronous = order == "synchronous"
         self.left, self.right, self.reset_cells = ro.left, ro.right, ro.reset_cells
         B, N = self.cand.size, net.n_cells
-        # the state lives in lane blocks (G, N, LANES); ``acc`` shows it as (B, N)
-        self.block_cand, self.lane_inst = lane_blocks(self.cand)
-        G = self.block_cand.size
-        inst = self.lane_inst.ravel()
-        self._block_of = np.zeros(B, np.int64)
-        self._lane_of = np.zeros(B, np.int64)
-        self._block_of[inst[inst >= 0]] = np.flatnonzero(inst >= 0) // LANES
-        self._lane_of[inst[inst >= 0]] = np.flatnonzero(inst >= 0) % LANES
-        self._union = np.zeros((G, N), np.int64)
-        self._mark = np.zeros((G, N), np.bool_)
-        self._stim_list = np.zeros((G, N), np.int64)
         self.motor = np.zeros((B, 2), np.int64)
         # int32 state halves the memory each tick moves. It is exact while no accumulator
         # (nor a motor sum of them) can pass int32: one tick adds at most twice a cell's
@@ -453,7 +462,7 @@ class PopulationBrain:
                   out=self._lane_indptr[1:])
         self._keep = keep
         small = self.cap is not None and self.cap <= np.iinfo(np.int16).max
-        self._allocate(np.int16 if small else np.int32 if self._per_tick <= self._headroom else np.int64, (G, N))
+        self._allocate(np.int16 if small else np.int32 if self._per_tick <= self._headroom else np.int64)
 
     def _static_cap(self, read: np.ndarray) -> int | None:
         """A bound on every |accumulator| and |motor sum| after any tick that starts from
@@ -480,21 +489,62 @@ class PopulationBrain:
         motor = max(cell[:, self.left].sum(axis=1).max(initial=0), cell[:, self.right].sum(axis=1).max(initial=0))
         return int(max(cell.max(initial=0), motor, np.abs(self.threshold).max(initial=0)))
 
-    def _allocate(self, dtype, shape, state: np.ndarray | None = None) -> None:
-        """The lane state (and its masks) in ``dtype``, holding ``state`` (else zeros)."""
-        G, N = shape
-        self.state = np.zeros((G, N, LANES), dtype) if state is None else state.astype(dtype)
-        self._fmask = np.zeros((G, N, LANES), dtype)
+    def _layout(self, lanes: int) -> np.ndarray:
+        """The lane blocks: LANES lanes, each block one candidate's instances
+        (:func:`lane_blocks`), or WIDE_LANES, each block two of those interleaved (lane 2k
+        the first's lane k, 2k+1 the second's; an odd last one paired with an empty block).
+        Sets block_cand (G,), lane_inst (G, lanes) and where each instance lives; returns
+        (G, 1 or 2) the candidates whose weights each block reads."""
+        block_cand, lane_inst = lane_blocks(self.cand)
+        pairs = block_cand[:, None]
+        if lanes == WIDE_LANES:
+            G = (block_cand.size + 1) // 2
+            one = np.full((2 * G, LANES), -1, np.int64)
+            one[:block_cand.size] = lane_inst
+            pairs = np.zeros(2 * G, np.int64)
+            pairs[:block_cand.size] = block_cand  # an empty block's lanes never tick
+            pairs = pairs.reshape(G, 2)
+            lane_inst = np.empty((G, WIDE_LANES), np.int64)
+            lane_inst[:, 0::2], lane_inst[:, 1::2] = one[0::2], one[1::2]
+            block_cand = np.arange(G, dtype=np.int64)  # block g reads weight row g (its pair's)
+        self.block_cand, self.lane_inst = block_cand, lane_inst
+        G, N = block_cand.size, self.n_cells
+        inst = lane_inst.ravel()
+        on = np.flatnonzero(inst >= 0)
+        self._block_of = np.zeros(self.cand.size, np.int64)
+        self._lane_of = np.zeros(self.cand.size, np.int64)
+        self._block_of[inst[on]] = on // lanes
+        self._lane_of[inst[on]] = on % lanes
+        self._union = np.zeros((G, N), np.int64)
+        self._mark = np.zeros((G, N), np.bool_)
+        self._stim_list = np.zeros((G, N), np.int64)
+        return pairs
+
+    def _allocate(self, dtype, values: np.ndarray | None = None) -> None:
+        """The lane state (and its masks) in ``dtype``, holding ``values`` (B, N) (else
+        zeros): WIDE_LANES lanes for int16, LANES otherwise."""
+        lanes = WIDE_LANES if dtype == np.int16 else LANES
+        pairs = self._layout(lanes)
+        G, N = self.block_cand.size, self.n_cells
+        self.state = np.zeros((G, N, lanes), dtype)
+        if values is not None:
+            self.state[self._block_of, :, self._lane_of] = values
+        self._fmask = np.zeros((G, N, lanes), dtype)
         # the lane kernel reads weights and targets as narrow as they fit (int16 where they
         # can, else the state's width: a weight is at most a tick's input, so it fits where
         # the state does): a block's working set stays in L1
         narrow = np.int16 if dtype in (np.int16, np.int32) else np.int64
         fits = np.abs(self.weight).max(initial=0) <= np.iinfo(np.int16).max
-        self._lane_weight = np.ascontiguousarray(self.weight[:, self._keep].astype(narrow if fits else dtype))
+        weight = self.weight[:, self._keep].astype(narrow if fits else dtype)
+        if lanes == WIDE_LANES:
+            # each block's (first, second) candidates' int16 weights packed in one int32 an
+            # edge (little-endian: the first in the low half, the even lanes)
+            weight = np.stack([weight[pairs[:, 0]], weight[pairs[:, 1]]], axis=-1).view(np.int32)[..., 0]
+        self._lane_weight = np.ascontiguousarray(weight)
         self._lane_post = self.network.post[self._keep].astype(narrow if self.n_cells <= np.iinfo(np.int16).max
                                                                else dtype)
-        self._smask = np.zeros((G, N, LANES), dtype)
-        self._scratch = np.zeros((G, 3, LANES), dtype)
+        self._smask = np.zeros((G, N, lanes), dtype)
+        self._scratch = np.zeros((G, 3, lanes), dtype)
 
     @property
     def acc(self) -> np.ndarray:
@@ -510,9 +560,9 @@ class PopulationBrain:
         if self.state.dtype == np.int16 and (self._bound * max(self.left.size, self.right.size, 1) + self.cap
                                              > np.iinfo(np.int16).max):
             # outside the int16 bound: the int32 rule from here on (its bound grows per tick)
-            self._allocate(np.int32, self.state.shape[:2], self.state)
+            self._allocate(np.int32, self.acc)
         if self.state.dtype != np.int64 and self._bound + self._per_tick > self._headroom:
-            self._allocate(np.int64, self.state.shape[:2], self.state)
+            self._allocate(np.int64, self.acc)
         self.state[self._block_of, :, self._lane_of] = value
 
     def reserve(self, n_ticks: int) -> int:
@@ -523,7 +573,7 @@ class PopulationBrain:
         if self.state.dtype == np.int16:
             return int(n_ticks)  # every tick stays within ``cap`` (the state started within it)
         if self.state.dtype != np.int64 and self._bound + self._per_tick > self._headroom:
-            self._allocate(np.int64, self.state.shape[:2], self.state)
+            self._allocate(np.int64, self.acc)
         n = int(n_ticks)
         if self.state.dtype != np.int64 and self._per_tick:
             n = min(n, (self._headroom - self._bound) // self._per_tick)
