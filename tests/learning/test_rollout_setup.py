@@ -91,3 +91,37 @@ def test_compiled_rollout_brains_run_in_int16_and_give_the_period_loop_s_measure
     for k in fast:
         np.testing.assert_array_equal(fast[k], slow[k], err_msg=k)
     assert np.any(fast["distance_m"] > 0)
+
+
+def test_next_generation_restarts_the_kept_worlds_with_the_same_measures(monkeypatch):
+    # a compiled rollout keeps its Worlds and brain network for the next one of the same
+    # task, connectome, starts and population size: restarted, they give what new ones give
+    from worminator.connectome import load
+    from worminator.learning import evaluate as ev
+    from worminator.learning.params import ParameterSpace
+    from worminator.learning.tasks import Start, load_task
+
+    worm = load()
+    task = load_task("chemotaxis").replace(episode_s=10.0)
+    space = ParameterSpace.from_spec(task.space, worm)
+    rng = np.random.default_rng(21)
+    first, second = (space.weights(worm, rng.uniform(0.5, 2.5, (3, space.dim))) for _ in range(2))
+    starts = (Start(-2.0, 0.0, 90.0, seed=0), Start(-1.5, 1.0, 200.0, seed=4),
+              Start(0.0, -2.0, 70.0, seed=7, food_m=(0.0, 2.0)))
+    monkeypatch.setattr(ev, "_SETUPS", [])
+    built = []
+    build = ev._build_setup
+    monkeypatch.setattr(ev, "_build_setup", lambda *a: built.append(a) or build(*a))
+    ev.rollout(task, worm, first, starts, compiled=True)
+    kept = ev.rollout(task, worm, second, starts, compiled=True)
+    assert len(built) == 1  # the second generation built nothing
+    monkeypatch.setattr(ev, "_SETUPS", [])
+    new = ev.rollout(task, worm, second, starts, compiled=True)
+    assert len(built) == 2
+    for k in new:
+        np.testing.assert_array_equal(kept[k], new[k], err_msg=k)
+    # another population size, other starts or another task object: a set-up of its own
+    ev.rollout(task, worm, second[:2], starts, compiled=True)
+    ev.rollout(task, worm, second, starts[:2], compiled=True)
+    ev.rollout(task.replace(episode_s=10.0), worm, second, starts, compiled=True)
+    assert len(built) == 5

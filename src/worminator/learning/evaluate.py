@@ -38,6 +38,7 @@ import dataclasses
 import itertools
 import math
 import os
+import threading
 from dataclasses import dataclass
 
 import numba as nb
@@ -171,64 +172,15 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
         groups.setdefault(None if st.food_m is None else tuple(st.food_m), []).append(s)
     # the robots run in independent chunks or slices, on threads with no per-tick barrier
     # between them (numba's per-tick threads were 2.5x slower than one thread on a loaded machine)
-    # the body's components loaded once (each World would parse their files again)
-    try:
-        body = {"robot": load_robot(task.robot), "scanner": load_scanner(task.scanner),
-                "sensor_map": load_sensor_map(task.sensor_map), "motor_map": load_motor_map(task.motor_map)}
-    except ConfigError as exc:
-        raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) body: {exc}") from None
-    if compiled is None:
-        compiled = not body["sensor_map"].analogue
+    compiled_arg = compiled
+    setup = _taken_setup(task, connectome, starts, C, compiled)
+    if setup is None:
+        setup = _build_setup(task, connectome, starts, C, compiled, threads)
+    compiled = setup.compiled
     n_slices = rollout_threads(C * S, compiled=compiled) if threads is None else max(1, int(threads))
-    # compiled: one World per food position, its robots run in chunks that the threads take
-    # in turn (below); the period loop: the candidates split into slices, a World each
-    parts = [np.arange(C)] if compiled else [p for p in np.array_split(np.arange(C), n_slices) if p.size]
-    arenas = {}
-    for food, ss in groups.items():
-        arenas[food] = arena = world_arena(task, food)
-        x0, y0, x1, y1 = arena.bounds_m()
-        for s in ss:
-            if not (x0 < starts[s].x_m < x1 and y0 < starts[s].y_m < y1):
-                raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: start #{s + 1} at "
-                                  f"({starts[s].x_m:g}, {starts[s].y_m:g}) m is outside world {arena.name!r} "
-                                  f"(walls span x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m)")
-    per_seed = {seed: make_streams(seed, 1)[0] for seed in {st.seed for st in starts}}
-    start_streams = np.stack([per_seed[st.seed] for st in starts])  # (S, 4): start s's stream
-    # rows: slice-major, then grouped by food position (one World each), then candidate-major
-    row_c, row_s, worlds, spans, slices = [], [], [], [], []
-    lo = 0
-    for part in parts:
-        first = len(worlds)
-        for food, ss in groups.items():
-            cc, sidx = np.meshgrid(part, np.array(ss), indexing="ij")
-            cc, sidx = cc.ravel(), sidx.ravel()
-            n = cc.size
-            try:
-                # each robot's noise is its start's own stream (the one `worminator run --seed`
-                # gives robot 0), handed to the World (spawning its seed's n would be wasted)
-                w = World(n, arena=arenas[food], **body, contact=task.contact,
-                          x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
-                          heading_rad=np.array([starts[s].heading_rad for s in sidx]),
-                          streams=start_streams[sidx])
-            except ConfigError as exc:
-                raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: {exc}") from None
-            worlds.append(w)
-            spans.append((lo, lo + n))
-            row_c.append(cc)
-            row_s.append(sidx)
-            lo += n
-        slices.append((first, len(worlds)))
-    row_c, row_s = np.concatenate(row_c), np.concatenate(row_s)
+    worlds, spans, slices, row_c, row_s = setup.worlds, setup.spans, setup.slices, setup.row_c, setup.row_s
     B = row_c.size
-    brain_dt_s = float(task.brain_dt_s or worlds[0].scanner.period_s)
-    for w in worlds:
-        w.sense_period_s = brain_dt_s
-    n_ticks = int(math.floor(task.episode_s / brain_dt_s + 1e-9))
-    # one brain per world (its robots' instances in its rows' order): a world's episode is
-    # one unit of work, its robots independent of every other world's. Each brain holds its
-    # own candidates' weights only (instances renumbered to them): the weights' set-up
-    # (CSR order, integer widths, the state's headroom) is done once per candidate
-    network = brain_network(connectome, order=task.order, readout=task.readout)
+    brain_dt_s, n_ticks, network = setup.brain_dt_s, setup.n_ticks, setup.network
 
     def brain_for(a: int, b: int) -> PopulationBrain:
         own, local = np.unique(row_c[a:b], return_inverse=True)
@@ -310,7 +262,141 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     for k in measured[0]:
         out[k] = np.empty((C, S))
         out[k][row_c, row_s] = np.concatenate([m[k] for m in measured])
+    if compiled:  # the next generation restarts these Worlds instead of building its own
+        _keep_setup(task, connectome, starts, C, compiled_arg, setup)
     return out
+
+
+@dataclass
+class _Setup:
+    """A rollout's set-up, kept between generations (:func:`_taken_setup`): the Worlds (one
+    per slice and food position; world k holds rows spans[k], its robots from starts
+    world_rows[k]), the rows' candidates and starts, the brains' compiled network."""
+
+    compiled: bool
+    worlds: list
+    spans: list
+    slices: list
+    row_c: np.ndarray
+    row_s: np.ndarray
+    world_rows: list
+    start_streams: np.ndarray
+    starts: tuple
+    brain_dt_s: float
+    n_ticks: int
+    network: object
+
+    def restart(self) -> None:
+        """Every World back at its robots' starts, as a new World starts them (World()
+        ends with the same reset)."""
+        for w, sidx in zip(self.worlds, self.world_rows, strict=True):
+            w.reset(np.array([self.starts[s].x_m for s in sidx]), np.array([self.starts[s].y_m for s in sidx]),
+                    np.array([self.starts[s].heading_rad for s in sidx]), streams=self.start_streams[sidx])
+            w.sense_period_s = self.brain_dt_s
+
+
+#: compiled rollouts' set-ups kept for the next generation (task, connectome, key, setup):
+#: parsing the body's files, the arenas, a World per food position (its sensors' composed
+#: kernel) and the brain network cost ~20 ms a generation on the main thread, before any
+#: robot moves. A set-up is taken out while a rollout uses it (so threads never share one)
+#: and given back when it ends well
+_SETUPS: list = []
+_SETUPS_LOCK = threading.Lock()
+#: set-ups kept at most (the oldest goes first)
+SETUPS_KEPT = 4
+
+
+def _taken_setup(task: Task, connectome: Connectome, starts: tuple, C: int, compiled: bool | None) -> _Setup | None:
+    """A kept set-up for the same task and connectome (the same objects), starts and number
+    of candidates, restarted; None where there is none (or it is in use)."""
+    key = (tuple(starts), C, compiled)
+    with _SETUPS_LOCK:
+        for k, (t, c, kk, _) in enumerate(_SETUPS):
+            if t is task and c is connectome and kk == key:
+                setup = _SETUPS.pop(k)[3]
+                break
+        else:
+            return None
+    setup.restart()
+    return setup
+
+
+def _keep_setup(task: Task, connectome: Connectome, starts: tuple, C: int, compiled: bool | None,
+                setup: _Setup) -> None:
+    with _SETUPS_LOCK:
+        _SETUPS.append((task, connectome, (tuple(starts), C, compiled), setup))
+        del _SETUPS[:-SETUPS_KEPT]
+
+
+def _build_setup(task: Task, connectome: Connectome, starts: tuple, C: int, compiled: bool | None,
+                 threads: int | None) -> _Setup:
+    """The Worlds, rows and brain network of a rollout of C candidates from ``starts``
+    (see :func:`rollout`); ConfigError naming the task where its body or a start is wrong."""
+    S = len(starts)
+    groups: dict[tuple | None, list[int]] = {}
+    for s, st in enumerate(starts):
+        groups.setdefault(None if st.food_m is None else tuple(st.food_m), []).append(s)
+    # the body's components loaded once (each World would parse their files again)
+    try:
+        body = {"robot": load_robot(task.robot), "scanner": load_scanner(task.scanner),
+                "sensor_map": load_sensor_map(task.sensor_map), "motor_map": load_motor_map(task.motor_map)}
+    except ConfigError as exc:
+        raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) body: {exc}") from None
+    if compiled is None:
+        compiled = not body["sensor_map"].analogue
+    n_slices = rollout_threads(C * S, compiled=compiled) if threads is None else max(1, int(threads))
+    # compiled: one World per food position, its robots run in chunks that the threads take
+    # in turn (below); the period loop: the candidates split into slices, a World each
+    parts = [np.arange(C)] if compiled else [p for p in np.array_split(np.arange(C), n_slices) if p.size]
+    arenas = {}
+    for food, ss in groups.items():
+        arenas[food] = arena = world_arena(task, food)
+        x0, y0, x1, y1 = arena.bounds_m()
+        for s in ss:
+            if not (x0 < starts[s].x_m < x1 and y0 < starts[s].y_m < y1):
+                raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: start #{s + 1} at "
+                                  f"({starts[s].x_m:g}, {starts[s].y_m:g}) m is outside world {arena.name!r} "
+                                  f"(walls span x {x0:g}..{x1:g}, y {y0:g}..{y1:g} m)")
+    per_seed = {seed: make_streams(seed, 1)[0] for seed in {st.seed for st in starts}}
+    start_streams = np.stack([per_seed[st.seed] for st in starts])  # (S, 4): start s's stream
+    # rows: slice-major, then grouped by food position (one World each), then candidate-major
+    row_c, row_s, worlds, spans, slices, world_rows = [], [], [], [], [], []
+    lo = 0
+    for part in parts:
+        first = len(worlds)
+        for food, ss in groups.items():
+            cc, sidx = np.meshgrid(part, np.array(ss), indexing="ij")
+            cc, sidx = cc.ravel(), sidx.ravel()
+            n = cc.size
+            try:
+                # each robot's noise is its start's own stream (the one `worminator run --seed`
+                # gives robot 0), handed to the World (spawning its seed's n would be wasted)
+                w = World(n, arena=arenas[food], **body, contact=task.contact,
+                          x_m=np.array([starts[s].x_m for s in sidx]), y_m=np.array([starts[s].y_m for s in sidx]),
+                          heading_rad=np.array([starts[s].heading_rad for s in sidx]),
+                          streams=start_streams[sidx])
+            except ConfigError as exc:
+                raise ConfigError(f"task {task.name!r} ({task.path or 'spec'}) starts: {exc}") from None
+            worlds.append(w)
+            world_rows.append(sidx)
+            spans.append((lo, lo + n))
+            row_c.append(cc)
+            row_s.append(sidx)
+            lo += n
+        slices.append((first, len(worlds)))
+    row_c, row_s = np.concatenate(row_c), np.concatenate(row_s)
+    brain_dt_s = float(task.brain_dt_s or worlds[0].scanner.period_s)
+    for w in worlds:
+        w.sense_period_s = brain_dt_s
+    n_ticks = int(math.floor(task.episode_s / brain_dt_s + 1e-9))
+    # one brain per world (its robots' instances in its rows' order): a world's episode is
+    # one unit of work, its robots independent of every other world's. Each brain holds its
+    # own candidates' weights only (instances renumbered to them): the weights' set-up
+    # (CSR order, integer widths, the state's headroom) is done once per candidate
+    network = brain_network(connectome, order=task.order, readout=task.readout)
+    return _Setup(compiled, worlds, spans, slices, row_c, row_s, world_rows, start_streams, starts, brain_dt_s,
+                  n_ticks, network)
+
 
 
 def rollout_threads(n_robots: int, *, compiled: bool = True) -> int:
