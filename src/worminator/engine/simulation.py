@@ -66,6 +66,11 @@ class Simulation:
         seed: seeds ``self.rng`` (random initial state and anything stochastic).
         random_initial_state: draw each instance's initial state at random (sub-threshold).
         fused: use the fused kernel when the network allows it (False forces the general path).
+
+    ``spike_count``: (B, N) int64, each cell's spikes in each instance over the last call of
+    :meth:`step` or :meth:`run` (a closed loop's: its last period, compiled or stepped), on
+    the paths that count them (lif's kernels, a contract model's composed one); None where
+    that call's path does not (busbice's kernels, the general path) and before any call.
     """
 
     def __init__(self, network: Network, n_instances: int = 1, *, seed=None,
@@ -130,6 +135,7 @@ class Simulation:
         """Back to tick 0 and the initial state (random if asked, from ``self.rng``)."""
         self.tick = 0
         self._held = None
+        self.spike_count: np.ndarray | None = None
         self._state = [p.model.init_state(p.params, self.n_instances) for p in self.network.populations]
         if self._random_initial_state:
             for p, s in zip(self.network.populations, self._state, strict=True):
@@ -254,6 +260,7 @@ class Simulation:
         choice = np.asarray(fire_choice, np.int64)
         if choice.shape != (B,) or (choice.size and choice.max() >= ptr.size - 1):
             return self.step(None, active, fire_sets=fire_sets, fire_choice=fire_choice, want_fired=True)
+        self.spike_count = None  # busbice's kernels count no spikes
         acc = self._state[0]["acc"]
         if active is not None and np.all(active):
             active = None
@@ -349,48 +356,69 @@ class Simulation:
             self._plan = (acc, plan)  # valid for this network (set_network clears it) and state array
         return self._plan[1]
 
+    def fused_plan(self) -> tuple | None:
+        """The brain that the ``"fused"`` period loop (:mod:`worminator.loop.fused`) ticks:
+        :meth:`busbice_plan` (the model that says ``period_loop = "fused"``), or None."""
+        return self.busbice_plan()
+
     @property
     def has_busbice_plan(self) -> bool:
         """Whether :meth:`busbice_plan` gives a plan (cheap)."""
         return bool(self._fused_busbice and not self.stimuli and self.lane_kernel)
 
+    def period_loop(self, steps_per_period: int) -> str | None:
+        """Which compiled period loop runs this simulation's closed-loop periods of
+        ``steps_per_period`` ticks as :meth:`step` would (the hook: the model's
+        :attr:`~worminator.models.base.NeuronModel.period_loop`, where it applies): ``"fused"``
+        (:mod:`worminator.loop.fused`, one tick per period from :meth:`busbice_plan`),
+        ``"contract"`` (:mod:`worminator.loop.contract_periods`, the kernel of
+        :meth:`period_call`), or None: step() by step() (a mixed network, declared stimuli,
+        a model that offers neither)."""
+        model = self.network.single_model
+        kind = None if model is None else model.period_loop
+        if kind == "fused":
+            return kind if steps_per_period == 1 and self.has_busbice_plan else None
+        if kind == "contract":
+            return kind if self.has_period_call else None
+        return None
+
     def period_call(self, lo: int, hi: int, max_ticks: int) -> PeriodCall | None:
         """The fused kernel that :meth:`step` runs, as a compiled closed loop calls it for
-        instances lo..hi-1 (:class:`~worminator.models.base.PeriodCall`: the model's
-        :meth:`~worminator.models.base.NeuronModel.period_call`; lif's kernels here, which
-        this module already picks by name), or None where step() takes another path
-        (busbice: :meth:`busbice_plan`; a mixed network; declared stimuli). Its views are
-        valid until the next reset or set_network."""
-        if self.stimuli:
-            return None
-        path = self._fast_path(1, [], [])
-        if path not in ("lif", "composed"):
+        instances lo..hi-1: the model's
+        :meth:`~worminator.models.base.NeuronModel.period_call` (a
+        :class:`~worminator.models.base.PeriodCall`), or None where step() takes another path
+        (a mixed network, declared stimuli) or the model offers none. Its kernel adds the
+        slice's spikes to rows lo..hi-1 of the period counts (:meth:`clear_period_spikes`,
+        :meth:`periods_done`). Its views are valid until the next reset or set_network."""
+        if self.stimuli or self._fast_path(1, [], []) not in ("lif", "composed"):
             return None
         pop, st = self.network.populations[0], self._state[0]
         rows = {name: a[lo:hi] for name, a in st.items() if isinstance(a, np.ndarray)}
-        counts = np.zeros((hi - lo, pop.cells.size), np.int64)
-        if path == "composed":
-            return pop.model.period_call(pop.params, rows, self.network, self._left, self._right, counts, max_ticks)
-        from worminator.models.lif import _run_lif_range
-        from worminator.models.lif_lanes import _run_lif_lanes_range
-
-        # the kernel step() runs for this batch (run_lif / run_lif_lanes), over the slice's
-        # instances (both range kernels take instances b_lo..b_hi-1 of the views)
+        shape = (self.n_instances, pop.cells.size)
+        if getattr(self, "_period_spikes", None) is None or self._period_spikes.shape != shape:
+            self._period_spikes = np.zeros(shape, np.int64)
+        # the kernel step() runs for this batch: a lane kernel where step() takes one
         lanes = self.n_instances >= LANE_KERNEL_MIN_BATCH and self.lane_kernel
-        kernel = _run_lif_lanes_range if lanes else _run_lif_range
-        p = pop.params
-        head = (0, hi - lo, rows["v"], rows["i_ext"], rows["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
-                p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
-                self.network.indptr, self.network.post, self.network.weight)
-        middle = (np.zeros(0, np.int64), empty3(np.float64), empty3(np.bool_), counts, self._left, self._right)
-        # the two are bit-identical (tests/engine: lif kernels exact); the per-instance one
-        # skips idle instances, the lane one computes their lanes too
-        return PeriodCall(kernel, head, middle, _run_lif_range if lanes else None)
+        return pop.model.period_call(pop.params, rows, self.network, self._left, self._right,
+                                     self._period_spikes[lo:hi], max_ticks, lanes=lanes)
 
     @property
     def has_period_call(self) -> bool:
         """Whether :meth:`period_call` gives a call (cheap)."""
         return self.period_call(0, min(1, self.n_instances), 1) is not None
+
+    def clear_period_spikes(self, lo: int, hi: int) -> None:
+        """Zero the period counts of instances lo..hi-1 (before a closed loop's last period
+        of a call: ``spike_count`` is a call's, so the loop's is its last period's)."""
+        self._period_spikes[lo:hi] = 0
+
+    def periods_done(self, n_ticks: int, counted: bool) -> None:
+        """After a compiled period loop advanced the state by ``n_ticks`` ticks: the tick
+        counter and ``spike_count`` as the step() calls would leave them (``counted``: the
+        loop's kernels counted spikes into the period counts since
+        :meth:`clear_period_spikes`; else none: busbice's)."""
+        self.tick += n_ticks
+        self.spike_count = self._period_spikes.copy() if counted else None
 
     def raise_overflow(self, overflow, tick_offset: int = 0) -> None:
         """SimulationError for the first detected overflow in ``overflow`` (rows of tick,
@@ -487,6 +515,7 @@ class Simulation:
         fire_events = fire_events + events
         path = self._fast_path(n_ticks, inject, clamps)
         start = self.tick
+        self.spike_count = None  # the lif and composed paths set it; the others count no spikes
         if path == "busbice":
             return self._advance_fused_busbice(n_ticks, fire_events, inject, clamps, active, record_cells, want_fired)
         if path == "lif":

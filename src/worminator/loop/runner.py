@@ -6,14 +6,17 @@ Per brain period (``brain_dt_s``, the scanner period by default), for the whole 
    arena, then the sensor map (touch, else food) -> which electrode set fires;
 2. their brains run one period (Simulation.step with per-robot electrode sets; busy robots'
    brains hold their state, as in Busbice's program, which does not tick while it moves):
-   a busbice brain ticks once, a continuous-time one (lif) runs round(period / dt_s) steps
-   of its network's dt_s, the electrode set firing at the first step and the motor
-   readout summed over all of them (``brain_steps_per_period``; docs/body.md);
+   ``brain_steps_per_period`` steps of the network's dt_s (one for Busbice's integer model,
+   by its definition; round(period / dt_s) for a continuous-time one), the electrode set
+   firing at the first step and the motor readout summed over all of them (docs/body.md);
 3. the motor map turns each ticked brain's left/right muscle sums into a motor program;
 4. physics drives every robot through its program exactly (arcs, ramps, wall contact).
 
 The engine and the body never see each other: this module couples them through the sensor
-map's neuron names (resolved once to index sets) and the motor readout.
+map's neuron names (resolved once to index sets) and the motor readout. It names no neuron
+model: :meth:`ClosedLoop.run` asks the simulation which compiled period loop runs its
+brain (:meth:`Simulation.period_loop`, the model's own ``NeuronModel.period_loop``) and
+calls that one (:data:`PERIOD_LOOPS`).
 """
 
 from __future__ import annotations
@@ -38,7 +41,6 @@ from worminator.loop import contract_periods, fused
 from worminator.loop.analogue import AnalogueInputs
 from worminator.loop.config import LoopConfig
 from worminator.loop.trajectory import ACTION_CODE, Trajectories
-from worminator.models.busbice import BusbiceModel
 from worminator.models.simd import thread_pool
 
 #: periods per compiled call of a run (a progress-bar update each)
@@ -46,8 +48,15 @@ CHUNK_PERIODS = 250
 #: the compiled run gives each thread at least this many robots (fewer: one thread)
 MIN_ROBOTS_PER_THREAD = 64
 #: a compiled run's slices are cut at multiples of this many robots where they are wider
-#: (the lif lane kernel's groups; 16 x 64 doubles per cell, no partial group)
+#: (the SIMD lane kernels' groups, e.g. 16 x 64 doubles per cell: no partial group)
 SLICE_ALIGN = 16
+#: the compiled period loops by the name a model gives (``NeuronModel.period_loop``): the
+#: ClosedLoop method that runs n periods through it, and the loop's kernel (what a first
+#: run compiles)
+PERIOD_LOOPS = {
+    "fused": ("_run_fused", fused.run_periods),
+    "contract": ("_run_contract", contract_periods.run_contract_periods),
+}
 
 
 class ClosedLoop:
@@ -72,8 +81,7 @@ class ClosedLoop:
                 connectome = load(config.source)
         self.connectome = connectome
         if network is None:
-            model = BusbiceModel(order=config.order) if config.model == "busbice" else config.model
-            network = compile_network(connectome, model, populations=config.populations or None,
+            network = compile_network(connectome, config.model, populations=config.populations or None,
                                       params=config.model_params, order=config.order, readout=config.readout)
         if network.readout is None:
             raise ConfigError(no_readout_message(connectome.name or str(connectome.source), connectome.cells))
@@ -91,7 +99,7 @@ class ClosedLoop:
         if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
             raise ConfigError(f"brain_dt_s ({self.brain_dt_s}) must be a whole multiple of physics_dt_s ({self.physics_dt_s})")
         self._substeps = int(round(n_sub))
-        #: engine ticks per brain period (1 for busbice; period / dt_s for lif)
+        #: engine ticks per brain period (the network's steps_per_period: period / dt_s)
         self.brain_steps_per_period = self._steps_per_period(network)
         self._fire_sets = self._resolve_outcomes(network)
         #: the sensor map's inject / clamp bindings (:mod:`worminator.loop.analogue`); a run
@@ -123,7 +131,7 @@ class ClosedLoop:
                       else f"brain_dt_s (unset: the scanner {self.config.scanner!r}'s period)")
             raise ConfigError(
                 f"closed loop: {period} = {self.brain_dt_s:g} s must be a whole multiple of the network's "
-                f"dt_s = {network.dt_s:g} s (model_params lif dt_s, or compile_network(dt_s=...)): {exc}") from None
+                f"dt_s = {network.dt_s:g} s (model_params MODEL dt_s, or compile_network(dt_s=...)): {exc}") from None
 
     def _resolve_outcomes(self, network: Network) -> tuple[np.ndarray, np.ndarray]:
         """Each electrode set's neuron names -> cell indices (CSR over the sensor map's
@@ -310,23 +318,21 @@ class ClosedLoop:
             states = np.zeros((n_ticks, self.n_robots, self._record_cells.size), self.sim.state.dtype)
         bar = None
         t = 0
-        # (the compiled period loop ticks a busbice brain once per period, as busbice does,
-        # and moves the kinematic World only: MuJoCo runs outside numba, so a mujoco loop
-        # always takes step(); its brain kernels fire electrode sets, so a sensor map with
-        # inject / clamp bindings takes step() too -- this is the one place the choice is made)
-        # (and a brain whose model offers its fused kernel to compiled callers,
-        # Simulation.period_call, runs its steps per period in loop.contract_periods)
-        busbice = self.sim.has_busbice_plan and self.brain_steps_per_period == 1
-        compiled = (self.compiled_run and states is None and not self.want_fired
-                    and (busbice or self.sim.has_period_call) and self.config.physics == "kinematic"
-                    and not self._analogue)
+        # (the compiled period loop the brain's model offers, if any (Simulation.period_loop:
+        # PERIOD_LOOPS), moves the kinematic World only: MuJoCo runs outside numba, so a
+        # mujoco loop always takes step(); its brain kernels fire electrode sets, so a sensor
+        # map with inject / clamp bindings takes step() too -- this is the one place the
+        # choice is made)
+        kind = self.sim.period_loop(self.brain_steps_per_period)
+        compiled = (self.compiled_run and states is None and not self.want_fired and kind is not None
+                    and self.config.physics == "kinematic" and not self._analogue)
+        run_compiled, loop_kernel = PERIOD_LOOPS[kind] if compiled else (None, None)
         if progress and self.compiled_run and self._analogue:
             print(f"sensor map {self.world.sensor_map.name!r} has inject/clamp bindings: the run takes the "
                   "step-by-step loop (the compiled one fires electrode sets only)", file=sys.stderr, flush=True)
         sense = self.world.sense_entry
         if progress and n_ticks and kernel_cache.is_cold(
-                [fused.run_periods if busbice else contract_periods.run_contract_periods]
-                if compiled and sense is sense_kernel and self.world.act_entry is act_kernel
+                [loop_kernel] if compiled and sense is sense_kernel and self.world.act_entry is act_kernel
                 else [self.world.act_entry, sense]):
             # numba compiles on first use (a minute or more): say so rather than sit silent at 0
             print("compiling kernels once (cached for later runs)...", file=sys.stderr, flush=True)
@@ -334,7 +340,7 @@ class ClosedLoop:
             try:
                 if compiled and self._pending is None:
                     n = min(CHUNK_PERIODS, n_ticks - t)
-                    (self._run_compiled if busbice else self._run_compiled_contract)(traj, t, n)
+                    getattr(self, run_compiled)(traj, t, n)
                 else:
                     n = 1
                     self.step()
@@ -382,10 +388,11 @@ class ClosedLoop:
         if states is not None:
             states[t] = self.sim.state[:, self._record_cells]
 
-    def _run_compiled(self, traj: Trajectories, t0: int, n: int) -> None:
+    def _run_fused(self, traj: Trajectories, t0: int, n: int) -> None:
         """Rows t0..t0+n-1 of ``traj``: n periods of every robot in compiled code, the
-        robots split over threads (:mod:`worminator.loop.fused`; same result as n step()s)."""
-        plan = self.sim.busbice_plan()
+        robots split over threads, for a brain whose model ticks in :mod:`worminator.loop.fused`
+        (one tick per period from the simulation's tick plan; same result as n step()s)."""
+        plan = self.sim.fused_plan()
         B = self.n_robots
         bounds = self._slices()
         k = len(bounds)
@@ -418,26 +425,26 @@ class ClosedLoop:
             fault = self._fused_faults[c]
             overflow = np.array([[0, fault[1], fault[2]]], np.int64)
             self.sim.raise_overflow(overflow, tick_offset=int(fault[0]))
-        self._after_compiled(traj, t0, n)
+        self._after_compiled(traj, t0, n, counted=False)
 
     def _slices(self, steps: int = 1) -> list[tuple[int, int]]:
         """The compiled run's robot slices, one per thread: at least MIN_ROBOTS_PER_THREAD
         brain ticks per period each (a brain of ``steps`` ticks a period counts ``steps``:
-        a lif brain's 200 steps are worth a thread of their own), cut at multiples of
+        a brain of 200 steps a period is worth a thread of its own), cut at multiples of
         SLICE_ALIGN robots for such brains where the slices are wider (whole lane groups of
         the SIMD kernels)."""
         B = self.n_robots
         k = max(1, min(numba.get_num_threads(), B * steps // MIN_ROBOTS_PER_THREAD, B))
         cuts = [c * B // k for c in range(k + 1)]
-        if steps > 1 and B >= k * SLICE_ALIGN:  # (busbice's slices as they were)
+        if steps > 1 and B >= k * SLICE_ALIGN:  # (one tick a period: the slices as they were)
             cuts = [0, *(round(c * B / k / SLICE_ALIGN) * SLICE_ALIGN for c in range(1, k)), B]
         return [(lo, hi) for lo, hi in zip(cuts, cuts[1:], strict=False) if hi > lo]
 
-    def _run_compiled_contract(self, traj: Trajectories, t0: int, n: int) -> None:
+    def _run_contract(self, traj: Trajectories, t0: int, n: int) -> None:
         """Rows t0..t0+n-1 of ``traj``: n periods of every robot in compiled code for a
         brain whose model offers its fused kernel (:meth:`Simulation.period_call`), the
         robots split over threads (:mod:`worminator.loop.contract_periods`; same result as
-        n step()s)."""
+        n step()s, ``sim.spike_count`` too: the last period's)."""
         steps = self.brain_steps_per_period
         chunk = max(contract_periods.tick_chunks(steps)[0], 1)
         bounds = self._slices(steps)
@@ -460,24 +467,34 @@ class ClosedLoop:
         if id(periods) not in self._compiled_for:
             self._compile_contract_callees(periods, args[0])
             self._compiled_for.add(id(periods))
+        sim = self.sim
+
+        def run_slice(a, lo, hi):
+            # step() counts the spikes of its call, a period: the kernels count into the
+            # period counts, cleared before the chunk's last period (a call of its own)
+            if n > 1:
+                periods(n - 1, *a[1:])
+            sim.clear_period_spikes(lo, hi)
+            periods(1, t0 + n - 1, *a[2:])
+
         if len(args) == 1:
-            periods(*args[0])
+            run_slice(args[0], *bounds[0])
         else:
             pool = thread_pool()
-            futures = [pool.submit(periods, *a) for a in args[1:]]
-            periods(*args[0])
+            futures = [pool.submit(run_slice, a, *b) for a, b in zip(args[1:], bounds[1:], strict=True)]
+            run_slice(args[0], *bounds[0])
             for f in futures:
                 f.result()
         # a diverged brain (NaN / inf state) stops the run here, as step() does after its call
         tick = self.sim.tick
         self.sim.check_finite(f"periods {t0}..{t0 + n - 1} (brain ticks {tick}..{tick + n * steps - 1})")
-        self._after_compiled(traj, t0, n)
+        self._after_compiled(traj, t0, n, counted=True)
 
     def _compile_contract_callees(self, periods: contract_periods.ContractPeriods, args: tuple) -> None:
         """Before the first call of a cold contract period loop (a first run), a child
         process compiles the loop into numba's disk cache while this one compiles its
         callees (sense, act, the brain's kernel: a composed one cannot compile in a child);
-        as :meth:`_compile_callees` does for busbice's. Same machine code either way."""
+        as :meth:`_compile_callees` does for the fused loop. Same machine code either way."""
         physics_dt, brain, sense_state, act_state, scratch = args[4], args[6], args[7], args[8], args[13]
         callees = periods.callees(physics_dt, brain, sense_state, act_state, scratch)
         if not kernel_cache.is_cold([periods.kernel]):
@@ -491,8 +508,9 @@ class ClosedLoop:
                 address_of(kernel, kernel_args)
         child.wait()
 
-    def _after_compiled(self, traj: Trajectories, t0: int, n: int) -> None:
-        """The loop's and the brain's counters after n compiled periods, as n step()s leave them."""
+    def _after_compiled(self, traj: Trajectories, t0: int, n: int, counted: bool) -> None:
+        """The loop's and the brain's counters after n compiled periods, as n step()s leave
+        them (``counted``: the brain's kernels counted the last period's spikes)."""
         w = self.world
         last = t0 + n - 1
         traj.t_s[t0:t0 + n] = (self.n_ticks + 1 + np.arange(n)) * self.brain_dt_s
@@ -501,7 +519,7 @@ class ClosedLoop:
         self.motor_left = traj.motor_left[last].copy()
         self.motor_right = traj.motor_right[last].copy()
         self.n_ticks += n
-        self.sim.tick += n * self.brain_steps_per_period
+        self.sim.periods_done(n * self.brain_steps_per_period, counted)
         for _ in range(n * self._substeps):  # one addition per act(), as step() adds: the same float
             w.time_s += self.physics_dt_s
 

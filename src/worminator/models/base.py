@@ -80,6 +80,14 @@ class NeuronModel(ABC):
     #: ``graded_in_scale``; :mod:`worminator.engine.graded_links`), or None: it takes no
     #: graded input (busbice's tick takes integer spike sums only)
     graded_input_scale: ClassVar[float | None] = None
+    #: which compiled closed-loop period loop runs a network of this model alone (the hook;
+    #: :meth:`worminator.engine.simulation.Simulation.period_loop` asks it):
+    #: ``"contract"``: :mod:`worminator.loop.contract_periods` calls the kernel that
+    #: :meth:`period_call` hands over (None there: no compiled loop, the default);
+    #: ``"fused"``: :mod:`worminator.loop.fused` ticks the brain itself, once per period, from
+    #: the simulation's tick plan (busbice's, :meth:`Simulation.busbice_plan`);
+    #: None: none, :meth:`worminator.loop.runner.ClosedLoop.run` steps it from Python.
+    period_loop: ClassVar[str | None] = "contract"
 
     @abstractmethod
     def params(self, cells: tuple[str, ...], overrides: dict[str, Any] | None = None) -> dict[str, np.ndarray]:
@@ -147,16 +155,21 @@ class NeuronModel(ABC):
         return None
 
     def period_call(self, params: dict[str, np.ndarray], rows: dict[str, np.ndarray], network, left: np.ndarray,
-                    right: np.ndarray, spike_count: np.ndarray, max_ticks: int) -> PeriodCall | None:
-        """The model's fused kernel as the compiled closed loop calls it, or None (the loop
-        then steps it from Python, :meth:`worminator.loop.runner.ClosedLoop.step`).
+                    right: np.ndarray, spike_count: np.ndarray, max_ticks: int, *,
+                    lanes: bool = False) -> PeriodCall | None:
+        """The model's fused kernel as the ``"contract"`` period loop calls it
+        (:attr:`period_loop`), or None (the loop then steps it from Python,
+        :meth:`worminator.loop.runner.ClosedLoop.step`).
 
         rows: the state arrays of a slice of instances (row views, (b, n_pop)), updated in
         place; network: the Network (its CSR ``indptr``, ``post``, ``weight``); left, right:
-        the motor readout cells; spike_count: (b, n_pop) int64 the kernel may add to;
-        max_ticks: the most ticks one call will run. Called only for a network that is
-        entirely this model with no declared stimuli (where :meth:`Simulation.step` runs the
-        same fused kernel), so the period loop gives step()'s numbers bit for bit.
+        the motor readout cells; spike_count: (b, n_pop) int64 the kernel adds each cell's
+        spikes to (the simulation's ``spike_count``); max_ticks: the most ticks one call will
+        run; lanes: the simulation runs this batch on lane (SIMD across instances) kernels
+        where a model has them (a model with both kinds hands over the one step() runs).
+        Called only for a network that is entirely this model with no declared stimuli
+        (where :meth:`Simulation.step` runs the same fused kernel), so the period loop gives
+        step()'s numbers bit for bit.
         """
         return None
 

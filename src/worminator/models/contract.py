@@ -388,7 +388,7 @@ class ContractModel(NeuronModel):
     def fused_kernel(self):
         return self.kernels
 
-    def period_call(self, params, rows, network, left, right, spike_count, max_ticks):
+    def period_call(self, params, rows, network, left, right, spike_count, max_ticks, *, lanes=False):
         """The composed ``run_range`` over the slice's rows (instances 0..b-1 of the views),
         without injections, clamps or recordings (:class:`~worminator.models.base.PeriodCall`)."""
         k = self.kernels

@@ -118,6 +118,12 @@ class LIFModel(NeuronModel):
         rows = slice(None) if instances is None else instances
         state["i_ext"][rows, local_index] += amount
 
+    def period_call(self, params, rows, network, left, right, spike_count, max_ticks, *, lanes=False):
+        """The range kernel step() runs, its arguments named (:mod:`worminator.models.lif_period`)."""
+        from worminator.models.lif_period import period_call
+
+        return period_call(params, rows, network, left, right, spike_count, lanes)
+
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_lif_range(
