@@ -29,7 +29,8 @@ coverage, contacts, ...) from Brian2 equals Worminator's exactly (the body is th
 and the brain's arithmetic is integer on both sides, so the trajectories are the same to
 the bit; a time-mean of the distance and the path length differ if any pose of any tick
 does). The ratio is printed only where they agree. Same repeats on both sides, medians
-(min-max), machine line and load average before and after. Needs the benchmark
+(min-max), machine line and load average before and after; each side's process CPU beside
+its wall time (the target is the wall-time ratio). Needs the benchmark
 environment (``bash benchmarks/setup_env.sh``):
 
     .venv-bench/bin/python benchmarks/learn_generation.py [--repeats 3] [--modes numpy cython]
@@ -49,6 +50,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -189,6 +191,19 @@ class Brian2Candidate:
         return {k: np.stack([r[k] for r in rows]) for k in rows[0]}
 
 
+class CpuTimer(Timer):
+    """Process CPU seconds (all threads) of repeated calls: beside the wall time, what a
+    loaded host cannot inflate as much (while other sessions fill both cores, Worminator's
+    second thread adds wall time but no CPU share; Brian2's runtime is one thread)."""
+
+    def __enter__(self):
+        self._c0 = time.process_time()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.samples.append(time.process_time() - self._c0)
+
+
 def same_measures(ours: dict, theirs: dict) -> str | None:
     """None where every measure of every episode is equal, else what differs first."""
     for k, a in ours.items():
@@ -234,14 +249,15 @@ def main(argv=None) -> int:
     print("# " + machine_line())
 
     evaluate(task, connectome, space, X[:2], starts)  # compiles or loads the kernels
-    ours, fit = Timer(), None
+    ours, ours_cpu, fit = Timer(), CpuTimer(), None
     for _ in range(args.repeats):
-        with ours:
+        with ours, ours_cpu:
             fit = evaluate(task, connectome, space, X, starts)
     n_ticks = int(math.floor(task.episode_s / float(task.brain_dt_s or 0.2) + 1e-9))
     work = C * S * n_ticks
     print(f"Worminator batched evaluate ({C * S} robots in one batch): {ours.seconds()} per generation, "
-          f"{ours.rate(work)} robot-ticks; mean fitness {fit.mean().mean():.4f}, best {fit.mean().max():.4f}")
+          f"{ours.rate(work)} robot-ticks, process CPU {ours_cpu.seconds()}; mean fitness {fit.mean().mean():.4f}, "
+          f"best {fit.mean().max():.4f}")
     for mode in args.modes:
         brian = Brian2Candidate(task, connectome, starts, mode)
         k = min(args.check_candidates, C)  # untimed check on a subset first
@@ -249,15 +265,16 @@ def main(argv=None) -> int:
         if mismatch:
             print(f"Brian2 {mode}: DISAGREES with Worminator ({mismatch}); not timed")
             continue
-        theirs, agree = Timer(), True
+        theirs, theirs_cpu, agree = Timer(), CpuTimer(), True
         for _ in range(args.repeats):
-            with theirs:
+            with theirs, theirs_cpu:
                 measures = brian.evaluate(weights)
             agree &= same_measures(fit.measures, measures) is None
         print(f"Brian2 {mode:6s} one candidate at a time ({S} robots each): {theirs.seconds()} per generation, "
               f"{theirs.rate(work)} robot-ticks; every measure of all {C * S} episodes "
               f"{'equal' if agree else 'DIFFER'} in every timed run ({k} candidates checked before); Worminator is "
-              f"{ratio(theirs, ours, agree)} faster (target >= 50x)")
+              f"{ratio(theirs, ours, agree)} faster (target >= 50x); process CPU {theirs_cpu.seconds()}, "
+              f"{ratio(theirs_cpu, ours_cpu, agree)} Worminator's")
     print("# ratio: Brian2's wall time over Worminator's for the same generation (same rule, same body, same "
           "measures out)")
     print(load_after())
