@@ -5,7 +5,8 @@ weight set); a generation of learning needs C weight sets at once. :class:`Popul
 holds (C, E) integer weights in the engine's CSR edge order and ticks all B = sum of
 robots instances at once, instance b reading the weights of candidate ``cand[b]``. The
 instances of a candidate run as SIMD lanes (:func:`tick_lanes`: one weight read for all
-its starts). The rule is busbice's for one closed-loop tick: fired cells (|a| > threshold,
+its starts); a readout_only brain whose sums fit int16 runs two candidates per 16-lane
+block, each edge's two weights read as one packed pair. The rule is busbice's for one closed-loop tick: fired cells (|a| > threshold,
 muscles never), the electrode set delivering to cells that did not fire, fired cells
 restarting from zero and delivering their weights (in file order a fired target keeps only
 input from later cells), then the motor readout and reset. tests/learning checks the lane
