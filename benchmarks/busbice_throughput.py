@@ -21,6 +21,12 @@ thread (``run_busbice_lanes_serial``), timed in thread CPU seconds (the figure a
 machine disturbs least), results checked identical before the ratio is printed; and the
 fixed cost of one empty ``_lanes_blocks`` call (no blocks: the per-call set-up the closed
 loop pays once per period per thread), called by address as ``loop/fused.py`` does.
+
+``--phases REV[,REV...]`` (``tree`` for this tree) prints where one thread's lane-kernel
+time goes: each REV's models/busbice.py with ``llvm.readcyclecounter`` marks inserted into
+``_block_ticks`` at its phase comments (compiled uncached), run alternately on the same
+captured inputs, TSC cycles per instance-tick per phase summed over the block-ticks not
+preempted (a block-tick over ``PREEMPTED_CYCLES`` is dropped), results checked identical.
 """
 
 from __future__ import annotations
@@ -395,6 +401,163 @@ def empty_call_cost(connectome, dtype, kernel_module, calls=2000, repeats=15):
     return timer.median / calls, timer.best / calls, timer.worst / calls
 
 
+PHASE_HELPERS = '''
+from numba.core import types as _ph_types
+from numba.extending import intrinsic as _ph_intrinsic
+_PH = np.zeros(32, np.int64)  # 0-7 phase sums, 8 block-ticks kept, 9 dropped, 15 cut-off, 16-23 this tick, 30-31 stamps
+_PH_ADDR = _PH.ctypes.data
+
+
+@_ph_intrinsic
+def _ph_cycles(typingctx):
+    def codegen(context, builder, sig, args):
+        fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
+        return builder.call(fn, [])
+    return _ph_types.int64(), codegen
+
+
+@_ph_intrinsic
+def _ph_ptr(typingctx, addr):
+    def codegen(context, builder, sig, args):
+        return builder.inttoptr(args[0], ir.IntType(8).as_pointer())
+    return _ph_types.voidptr(addr), codegen
+
+
+@nb.njit(inline="always")
+def _ph_mark(k):
+    buf = nb.carray(_ph_ptr(_PH_ADDR), 32, np.int64)
+    c = _ph_cycles()
+    buf[16 + k] += c - buf[31]
+    buf[31] = c
+
+
+@nb.njit(inline="always")
+def _ph_start():
+    buf = nb.carray(_ph_ptr(_PH_ADDR), 32, np.int64)
+    for k in range(16, 24):
+        buf[k] = 0
+    c = _ph_cycles()
+    buf[30] = c
+    buf[31] = c
+
+
+@nb.njit(inline="always")
+def _ph_end():
+    buf = nb.carray(_ph_ptr(_PH_ADDR), 32, np.int64)
+    if _ph_cycles() - buf[30] < buf[15]:
+        for k in range(8):
+            buf[k] += buf[16 + k]
+        buf[8] += 1
+    else:
+        buf[9] += 1
+'''
+# (pattern on a line of _block_ticks, the phase that ends before it; None: the first
+# `for u in range(n_union):` ends the union, the second the pull)
+PHASE_MARKS = [(r"^        # 1\. ", 0), (r"^        # 2\. ", 1), (r"^        for u in range\(n_union\):\s*$", None),
+               (r"^        # 3\. ", 3), (r"^        # 4\. ", 5), (r"^        if rec_state\.shape\[0\] > 0:", 6)]
+PHASE_NAMES = ["act/inject/clamp", "threshold", "electrode union", "electrode push", "pull+update", "clear+clamp",
+               "motor sum+reset"]
+PREEMPTED_CYCLES = {"int32": 200_000, "int64": 300_000}  # TSC cycles: ~3-4x a typical block-tick
+
+
+def instrumented_source(src: str) -> str:
+    """models/busbice.py's text with phase marks in _block_ticks (see --phases), uncached,
+    without its import-time registration and cache guard."""
+    import re
+
+    lines = [line for line in src.replace("cache=True", "cache=False").splitlines()
+             if line.strip() not in ("_guard_kernel_cache()", "register_model(BusbiceModel())")]
+    out, inside, union_loops, marks = [], False, 0, 0
+    for line in lines:
+        if line.startswith("def _block_ticks("):
+            inside = True
+        elif inside and line.startswith(("def ", "@")):
+            inside = False
+        if inside and re.match(r"^    for t in range\(n_ticks\):", line):
+            out += [line, "        _ph_start()"]
+            continue
+        if inside:
+            for pattern, phase in PHASE_MARKS:
+                if re.match(pattern, line):
+                    if phase is None:
+                        phase, union_loops = (2 if union_loops == 0 else 4), union_loops + 1
+                    out.append(f"        _ph_mark({phase})")
+                    marks += 1
+                    if phase == 6:
+                        out.append("        _ph_end()")
+                    break
+        out.append(line)
+    if marks != 7:
+        raise SystemExit(f"--phases: found {marks} of the 7 phase marks in _block_ticks; update PHASE_MARKS")
+    text = "\n".join(out)
+    at = text.index("\n#: Name prefixes")
+    return text[:at] + "\n" + PHASE_HELPERS + text[at:]
+
+
+def load_phase_kernel(rev: str):
+    root = Path(__file__).resolve().parents[1]
+    if rev == "tree":
+        src = (root / "src/worminator/models/busbice.py").read_text()
+    else:
+        try:
+            src = subprocess.run(["git", "show", f"{rev}:src/worminator/models/busbice.py"], cwd=root, check=True,
+                                 capture_output=True, text=True).stdout
+        except subprocess.CalledProcessError as e:
+            raise SystemExit(f"--phases {rev}: git show failed: {e.stderr.strip()}") from None
+    src = instrumented_source(src)
+    name = "busbice_phases_" + "".join(c if c.isalnum() else "_" for c in rev)
+    folder = Path("/tmp") / f"worminator-{name}-{zlib.crc32(src.encode()):08x}"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{name}.py"
+    path.write_text(src)
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+def phase_split(connectome, dtype, revs, n_instances, n_ticks, repeats, p_touch, seed):
+    """Per REV (alternating, one thread, the same captured inputs): thread-CPU rate, TSC
+    cycles per instance-tick and each phase's share; and whether all results agree."""
+    import numba as nb
+
+    from worminator.engine import Simulation, compile_network
+    from worminator.models import busbice
+
+    net = compile_network(connectome, busbice.BusbiceModel(dtype=dtype))
+    touch, food = _sets(net)
+    rng = np.random.default_rng(seed)
+    sim = Simulation(net, n_instances)
+    with _captured_lane_calls() as calls:
+        sim.run(n_ticks, schedule_from_choices(random_choices(rng, n_ticks, n_instances, p_touch), touch, food),
+                record=False)
+    acc0, *args = calls[0]
+    motor = args[-2]
+    modules = {rev: load_phase_kernel(rev) for rev in revs}
+    threads = nb.get_num_threads()
+    nb.set_num_threads(1)
+    rows, digests = {rev: [] for rev in revs}, set()
+    try:
+        for rep in range(repeats + 1):  # the first round compiles
+            for rev, m in modules.items():
+                m._PH[:] = 0
+                m._PH[15] = PREEMPTED_CYCLES[np.dtype(dtype).name]
+                acc = acc0.copy()
+                motor[:] = 0
+                t0 = time.thread_time()
+                m.run_busbice_lanes_serial(acc, *args)
+                cpu = time.thread_time() - t0
+                digests.add(zlib.crc32(acc.tobytes() + motor.tobytes()))
+                if rep:
+                    ph = m._PH[:7].astype(float)
+                    rows[rev].append((n_instances * n_ticks / cpu, ph.sum() / (m._PH[8] * 64), ph / ph.sum(),
+                                      int(m._PH[9])))
+    finally:
+        nb.set_num_threads(threads)
+    return rows, len(digests) == 1
+
+
 def bench_reference(connectome, n_instances, n_ticks, repeats, p_touch, seed):
     """The per-cell Python reference timed like the engine: ``repeats`` calls of n_ticks
     ticks of n_instances instances, each on a fresh random schedule."""
@@ -433,6 +596,9 @@ def main(argv=None) -> int:
     ap.add_argument("--baseline", default=None, metavar="REV",
                     help="also time REV's lane kernel against this tree's (same inputs, one thread, CPU s) and the "
                          "empty-call cost of both")
+    ap.add_argument("--phases", default=None, metavar="REV[,REV...]",
+                    help="only print the lane kernel's phase split (cycle counters, one thread) of each REV "
+                         "('tree': this tree), alternating, and exit")
     args = ap.parse_args(argv)
 
     import numba
@@ -440,6 +606,23 @@ def main(argv=None) -> int:
     if args.threads:
         numba.set_num_threads(args.threads)
     connectome, source = load_connectome(args.connectome)
+    if args.phases:
+        print("# " + machine_line())
+        revs = args.phases.split(",")
+        for dtype in (np.int32, np.int64):
+            rows, same = phase_split(connectome, dtype, revs, args.instances, args.ticks, args.repeats, args.p_touch,
+                                     args.seed)
+            name = np.dtype(dtype).name
+            for rev in revs:
+                rate = np.median([r[0] for r in rows[rev]])
+                cyc = np.median([r[1] for r in rows[rev]])
+                share = np.median([r[2] for r in rows[rev]], axis=0)
+                print(f"phases {name} {rev}: {rate / 1e6:.2f} M instance-ticks per CPU-s, {cyc:.0f} TSC cycles per "
+                      f"instance-tick (medians of {len(rows[rev])}; {sum(r[3] for r in rows[rev])} preempted "
+                      "block-ticks dropped): " + "; ".join(f"{n} {p:.1%}" for n, p in zip(PHASE_NAMES, share, strict=True)))
+            print(f"phases {name}: results identical: {'yes' if same else 'NO'}")
+        print(load_after())
+        return 0
     print(f"# busbice throughput: {source} ({connectome.n_cells} cells, {connectome.n_edges} edges), "
           f"{args.instances} instances x {args.ticks} ticks per call, {args.repeats} calls per side; "
           f"random touch/food electrode sets per instance and tick (p_touch={args.p_touch})")

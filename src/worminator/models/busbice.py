@@ -776,6 +776,46 @@ def _join(bits, cells, n, s, lanes):
     return n + ((old == 0) & (new != 0))
 
 
+@intrinsic
+def _join_lanes(typingctx, bits, cells, n, inst_ptr, inst_cell, q0, n_lanes, act):
+    """_join of every per-instance electrode event of the block's lanes: lane l (active in
+    act) contributes inst_cell[inst_ptr[q0 + l]:inst_ptr[q0 + l + 1]]; the union's new
+    length. One LLVM loop nest: written in numba, the two loops kept every pointer and
+    length of the tick spilled on the stack and wrapped each index for negative values,
+    some 30 instructions per event."""
+    sig = types.int64(bits, cells, n, inst_ptr, inst_cell, q0, n_lanes, act)
+
+    def codegen(context, builder, sig, args):
+        b_a = context.make_array(sig.args[0])(context, builder, args[0])
+        c_a = context.make_array(sig.args[1])(context, builder, args[1])
+        p_a = context.make_array(sig.args[3])(context, builder, args[3])
+        e_a = context.make_array(sig.args[4])(context, builder, args[4])
+        q0, n_lanes, act = args[5], args[6], args[7]
+        size = cgutils.alloca_once(builder, _I64)
+        builder.store(args[2], size)
+        one = ir.Constant(_I64, 1)
+        with cgutils.for_range(builder, n_lanes) as lane:
+            l = lane.index
+            bit = builder.shl(builder.and_(builder.lshr(act, l), one), l)
+            q = builder.add(q0, l)
+            lo = builder.load(builder.gep(p_a.data, [q]))
+            hi = builder.load(builder.gep(p_a.data, [builder.add(q, one)]))
+            with cgutils.for_range(builder, builder.sub(hi, lo)) as event:
+                cell = builder.load(builder.gep(e_a.data, [builder.add(lo, event.index)]))
+                slot = builder.gep(b_a.data, [cell])
+                old = builder.load(slot)
+                new = builder.or_(old, bit)
+                builder.store(new, slot)
+                n = builder.load(size)
+                builder.store(cell, builder.gep(c_a.data, [n]))
+                first = builder.and_(builder.icmp_signed("==", old, ir.Constant(_I64, 0)),
+                                     builder.icmp_signed("!=", new, ir.Constant(_I64, 0)))
+                builder.store(builder.add(n, builder.zext(first, _I64)), size)
+        return builder.load(size)
+
+    return sig, codegen
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                  out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
@@ -831,11 +871,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
         for k in range(shared_ptr[t], shared_ptr[t + 1]):
             n_union = _join(electrode, union, n_union, shared_cell[k], act)
         if use_inst:
-            q0 = t * n_inst + b0
-            for l in range(n_lanes):
-                bit = ((act >> l) & 1) << l
-                for k in range(inst_ptr[q0 + l], inst_ptr[q0 + l + 1]):
-                    n_union = _join(electrode, union, n_union, inst_cell[k], bit)
+            n_union = _join_lanes(electrode, union, n_union, inst_ptr, inst_cell, t * n_inst + b0, n_lanes, act)
         for u in range(n_union):
             s = union[u]
             _lanes_push(stim, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
