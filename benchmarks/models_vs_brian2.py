@@ -18,9 +18,12 @@ Agreement, bounds stated before measuring:
   izhikevich update written one binary operation per statement, so that sympy, which Brian2
   passes every statement through, cannot reorder it; if counts differ the script says so and
   prints no ratio). ``--brian2-fast-math`` keeps Brian2's default flags.
-- hh (exp() from two libms, fast-math): per instance and cell, spike counts within
-  HH_COUNT_BOUND of each other in at least HH_CELL_FRACTION of the cells, and the first
-  recorded cell's v trace within HH_V_RMS_BOUND_MV RMS; a ratio is printed only where both hold.
+- hh (ours: exp by models/vector_exp.vexp, within 2 ulp of libm's; Brian2: libm's exp):
+  per instance and cell, spike counts identical (HH_COUNT_BOUND = 0, in every cell:
+  HH_CELL_FRACTION = 1.0); every spike of the first HH_TIME_INSTANCES instances at the same
+  step or one step apart (HH_TIME_BOUND_STEPS); the first cell's v trace (instance 0) within
+  HH_V_RMS_BOUND_MV RMS. Stated before the run that checks them; a ratio is printed only
+  where all hold.
 - NEURON (``neuron`` on PyPI, its built-in ``hh`` mechanism, fixed dt = ours, backward Euler):
   one cell, a 10 uA/cm2 step for 100 ms from rest: every spike time within
   NEURON_SPIKE_BOUND_MS of ours, same number of spikes.
@@ -59,9 +62,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import lif_vs_brian2 as lifb  # noqa: E402
 from _common import Timer, load_after, load_connectome, machine_line, ratio  # noqa: E402
 
-HH_COUNT_BOUND = 1  # spikes per cell and instance
-HH_CELL_FRACTION = 0.99
-HH_V_RMS_BOUND_MV = 1.0
+HH_COUNT_BOUND = 0  # spikes per cell and instance: identical counts
+HH_CELL_FRACTION = 1.0  # of the cells, in every instance
+HH_TIME_INSTANCES = 16  # spike times compared in the first instances (every cell)
+HH_TIME_BOUND_STEPS = 1
+# last bits of exp (vexp vs libm) grow through the network's 1000 steps; a single cell's
+# 4000 steps under a step current differ by 1.5e-12 mV RMS (tests/engine/test_hh_vector_step.py)
+HH_V_RMS_BOUND_MV = 1e-6
 NEURON_SPIKE_BOUND_MS = 0.25
 TARGETS = {1: 3.0, 64: 10.0, 1024: 10.0}
 # strict IEEE double arithmetic in Brian2's C++, as numba compiles ours (no fast-math flags, no
@@ -186,7 +193,11 @@ def _finish(b2, network, n_instances, events, dt_s, group, on_pre, record):
     state = None
     if record is not None:
         state = b2.StateMonitor(group, "v", record=[int(record)], when="end", name="trace")
-        objects.append(state)
+        # spike times of the first instances (hh's bound on spike times)
+        times = b2.SpikeMonitor(group[:min(n_instances, HH_TIME_INSTANCES) * network.n_cells], record=True,
+                                name="spike_times")
+        objects += [state, times]
+        state = (state, times)
     return b2.Network(*objects), spikes, state
 
 
@@ -248,7 +259,13 @@ def run_brian2(model, mode, network, n_instances, n_ticks, events, repeats, work
                     net.run(n_ticks * dt_s * b2.second, namespace={})
                 cpu.samples.append(time.process_time() - c0)
                 counts.append(_counts(spikes, network, n_instances))
-        trace = None if state is None else np.asarray(state.v[0], np.float64)
+        trace = None
+        if state is not None:  # (v of the recorded cell, (instance, cell, tick) of each spike)
+            trace_mon, times = state
+            i = np.asarray(times.i[:], np.int64)
+            tick = np.rint(np.asarray(times.t[:] / b2.second) / dt_s).astype(np.int64)
+            trace = (np.asarray(trace_mon.v[0], np.float64), _spike_table(i // network.n_cells,
+                                                                          i % network.n_cells, tick))
     finally:
         if standalone:
             b2.device.reinit()
@@ -271,11 +288,31 @@ def run_ours(network, n_instances, n_ticks, events, repeats, record):
             timer.samples.append(time.perf_counter() - t0)
             cpu.samples.append(time.process_time() - c0)  # all threads of this process
         counts = sim.spike_count.copy()
-    if record is not None:  # an untimed run recording one cell's v, instance 0
+    if record is not None:  # untimed: one cell's v (instance 0), the first instances' spikes
         sim = Simulation(network, n_instances)
         sim.record(network.cells[record])
-        trace = sim.run(n_ticks, Schedule(tick, cell, inst)).state[:, 0, 0].astype(np.float64)
+        v = sim.run(n_ticks, Schedule(tick, cell, inst)).state[:, 0, 0].astype(np.float64)
+        k = min(n_instances, HH_TIME_INSTANCES)
+        keep = inst < k
+        sim = Simulation(network, k)
+        sim.record()
+        t_f, i_f, c_f = np.nonzero(sim.run(n_ticks, Schedule(tick[keep], cell[keep], inst[keep])).fired)
+        trace = (v, _spike_table(i_f, c_f, t_f))
     return counts, trace, timer, cpu
+
+
+def _spike_table(inst, cell, tick):
+    """(K, 3) int64 rows (instance, cell, tick), sorted."""
+    rows = np.stack([np.asarray(inst, np.int64), np.asarray(cell, np.int64), np.asarray(tick, np.int64)], axis=1)
+    return rows[np.lexsort((rows[:, 2], rows[:, 1], rows[:, 0]))]
+
+
+def _spike_time_error(ours, theirs):
+    """Largest |tick difference| between the k-th spikes of each (instance, cell), or None
+    when some (instance, cell) spiked a different number of times."""
+    if ours.shape != theirs.shape or not np.array_equal(ours[:, :2], theirs[:, :2]):
+        return None
+    return int(np.abs(ours[:, 2] - theirs[:, 2]).max()) if ours.size else 0
 
 
 def agree(model, ours, theirs, our_trace, their_trace):
@@ -287,10 +324,15 @@ def agree(model, ours, theirs, our_trace, their_trace):
         return bool(same.all()), text
     close = np.abs(ours - theirs) <= HH_COUNT_BOUND
     frac = float(close.mean())
-    rms = float(np.sqrt(np.mean((our_trace - their_trace) ** 2))) if our_trace is not None else float("nan")
-    ok = frac >= HH_CELL_FRACTION and rms <= HH_V_RMS_BOUND_MV
+    (our_v, our_spikes), (their_v, their_spikes) = our_trace, their_trace
+    rms = float(np.sqrt(np.mean((our_v - their_v) ** 2)))
+    steps = _spike_time_error(our_spikes, their_spikes)
+    ok = frac >= HH_CELL_FRACTION and rms <= HH_V_RMS_BOUND_MV and steps is not None and steps <= HH_TIME_BOUND_STEPS
+    k = int(our_spikes[:, 0].max()) + 1 if our_spikes.size else 0
     return ok, (f"{text}; cells within {HH_COUNT_BOUND} spike: {frac:.4f} (bound {HH_CELL_FRACTION}); "
-                f"v RMS {rms:.3g} mV (bound {HH_V_RMS_BOUND_MV})")
+                f"spike times of {k} instances ({our_spikes.shape[0]} spikes): "
+                f"{'counts differ' if steps is None else f'at most {steps} step(s) apart'} "
+                f"(bound {HH_TIME_BOUND_STEPS}); v RMS {rms:.3g} mV (bound {HH_V_RMS_BOUND_MV})")
 
 
 # -- NEURON, hh second opinion ----------------------------------------------------------------

@@ -44,10 +44,12 @@ from __future__ import annotations
 
 import hashlib
 import textwrap
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import llvmlite.binding as llvm
 import numba as nb
 import numpy as np
 from numba.core import types
@@ -60,6 +62,14 @@ from worminator.models.contract import ModelSpec
 PARALLEL_MIN_WORK = 4096
 
 _MEMO: dict[str, ComposedKernels] = {}
+
+#: LLVM's cap on the runtime overlap checks a vectorised loop may carry (its default: 128).
+#: A cell loop reads and writes a dozen or two arrays numba cannot prove distinct: hh's
+#: integrate needs ~260 pairwise checks (9 written arrays x ~28 read), so at the default it
+#: stayed scalar. The checks run once per loop entry (a tick of an instance, ~1000 compares
+#: against ~400 cells x ~150 packed operations); raised only while composed kernels compile.
+VECTORIZE_MEMORY_CHECK_THRESHOLD = 1024
+_LLVM_DEFAULT_CHECK_THRESHOLD = 128
 
 
 class FireCSR(NamedTuple):
@@ -159,6 +169,30 @@ def select(typingctx, cond, if_true, if_false):
         return builder.select(args[0], a, b)
 
     return sig, codegen
+
+
+@contextmanager
+def _many_alias_checks():
+    """LLVM's vectoriser allowed VECTORIZE_MEMORY_CHECK_THRESHOLD runtime overlap checks (a
+    process-wide LLVM option, set back to LLVM's default after)."""
+    llvm.set_option("", f"-vectorize-memory-check-threshold={VECTORIZE_MEMORY_CHECK_THRESHOLD}")
+    try:
+        yield
+    finally:
+        llvm.set_option("", f"-vectorize-memory-check-threshold={_LLVM_DEFAULT_CHECK_THRESHOLD}")
+
+
+def _compiles_with_many_alias_checks(dispatcher) -> None:
+    """Every compilation of ``dispatcher`` (a call with new types, ``address_of``, an explicit
+    ``compile``: all go through ``Dispatcher.compile``) under :func:`_many_alias_checks`, so
+    that other kernels compiled in the process keep LLVM's default."""
+    plain = dispatcher.compile
+
+    def compile(sig):
+        with _many_alias_checks():
+            return plain(sig)
+
+    dispatcher.compile = compile
 
 
 # -- code generation ------------------------------------------------------------------------
@@ -327,6 +361,7 @@ from numba import njit
 # error_model="numpy": a float division by zero gives inf / nan rather than a Python
 # exception (the check per division would keep LLVM from vectorising the cell loops)
 _JIT = dict(cache=True, nogil=True, boundscheck=False, error_model="numpy")
+_U1 = np.uint64(1)  # uint64 + int64 would be float64 in numba
 
 
 @njit(**_JIT)
@@ -371,7 +406,9 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
     for k in range(right.shape[0]):
         side[right[k], 1] += 1
     fires = np.zeros(n_cells, dtype=np.bool_)
-    fired_list = np.empty(n_cells, dtype=np.int64)
+    # unsigned cell and edge indices: numba adds a negative-index wraparound (~10 instructions)
+    # to every signed index, which was most of a synaptic event's delivery
+    fired_list = np.empty(n_cells, dtype=np.uint64)
     syn = np.zeros(n_cells, dtype=np.float64)
     stim = np.zeros(n_cells, dtype=np.float64)
     mark = np.zeros(n_cells, dtype=np.bool_)
@@ -409,8 +446,8 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
             # 3. fired cells deliver (ascending), then the electrode set (ascending)
             for k in range(n_fired):
                 j = fired_list[k]
-                for e in range(indptr[j], indptr[j + 1]):
-                    syn[post[e]] += weight[e]
+                for e in range(np.uint64(indptr[j]), np.uint64(indptr[j + _U1])):
+                    syn[np.uint64(post[e])] += weight[e]
             n_stim = _electrode_set(t, b, n_inst, shared_ptr, shared_cell, inst_ptr, inst_cell, mark, stim_list)
             for k in range(1, n_stim):  # insertion sort: a few cells
                 s = stim_list[k]
@@ -420,9 +457,9 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                     q -= 1
                 stim_list[q + 1] = s
             for k in range(n_stim):
-                s = stim_list[k]
-                for e in range(indptr[s], indptr[s + 1]):
-                    stim[post[e]] += weight[e]
+                s = np.uint64(stim_list[k])
+                for e in range(np.uint64(indptr[s]), np.uint64(indptr[s + _U1])):
+                    stim[np.uint64(post[e])] += weight[e]
             # 3-4. arrival, reset, refractory period
             for i in range(n_cells):
                 amt = syn[i] + stim[i]
@@ -487,7 +524,8 @@ def _digest(spec: ModelSpec, source: str) -> str:
     from worminator import kernel_cache
 
     h = hashlib.sha256(source.encode())
-    for dotted in ("engine.composer", "models.contract", "models.electrode_sets"):
+    # models.vector_exp: compiled into the step of a model that calls vexp (hh)
+    for dotted in ("engine.composer", "models.contract", "models.electrode_sets", "models.vector_exp"):
         h.update(kernel_cache.module_path(dotted).read_bytes())
     h.update(spec.source_text().encode())
     return h.hexdigest()[:20]
@@ -508,6 +546,8 @@ def compose(spec: ModelSpec) -> ComposedKernels:
              "_readout": fns.get("readout"), "_electrode_set": electrode_set}
     path = cache_dir() / f"{safe}.py"
     module = import_source(path, source, f"_worminator_composed_{safe}", attrs)
+    for name in ("run_range", "phase_fire", "phase_update", "phase_readout"):
+        _compiles_with_many_alias_checks(getattr(module, name))
     state, params = _names(spec)
     kernels = ComposedKernels(spec, state, params, module.run_range, module.phase_fire, module.phase_update, path,
                               module.phase_readout)

@@ -39,44 +39,67 @@ from worminator.models.contract import (
     StateVar,
     register_spec,
 )
+from worminator.models.vector_exp import pick, vexp
 
 #: the resting potential at which the gates start at their steady state
 V_REST_MV = -65.0
 
 
-@njit(cache=True, inline="always")
-def _vtrap(x, y):
-    """x / (exp(x / y) - 1), with its limit y (1 - x / y / 2) near x = 0 (NEURON's hh.mod)."""
-    if abs(x / y) < 1e-6:
-        return y * (1.0 - x / y / 2.0)
-    return x / (math.exp(x / y) - 1.0)
+# error_model="numpy": a float division by zero gives inf / nan (the branch-free _vtrap
+# divides by zero in the lane it does not keep), and no check per division, which would keep
+# LLVM from vectorising the composed kernel's cell loop
+_JIT = dict(cache=True, inline="always", error_model="numpy")
+#: exp(-1.5) and exp(0.5): alpha_n's and beta_h's exponentials from alpha_m's (same v)
+_EXP_M1_5 = math.exp(-1.5)
+_EXP_0_5 = math.exp(0.5)
+#: ln 3: the temperature factor 3 ** y as exp(y ln 3)
+_LN3 = math.log(3.0)
 
 
-@njit(cache=True, inline="always")
+@njit(**_JIT)
+def _vtrap(x, y, e):
+    """x / (exp(x / y) - 1) given e = exp(x / y), with its limit y (1 - x / y / 2) near x = 0
+    (NEURON's hh.mod); branch-free: both computed, one selected."""
+    near = abs(x / y) < 1e-6
+    return pick(near, y * (1.0 - x / y / 2.0), x / (e - 1.0))
+
+
+@njit(**_JIT)
 def rates(v_mv):
-    """(alpha_m, beta_m, alpha_h, beta_h, alpha_n, beta_n) in 1/ms at 6.3 C."""
-    alpha_m = 0.1 * _vtrap(-(v_mv + 40.0), 10.0)
-    beta_m = 4.0 * math.exp(-(v_mv + 65.0) / 18.0)
-    alpha_h = 0.07 * math.exp(-(v_mv + 65.0) / 20.0)
-    beta_h = 1.0 / (math.exp(-(v_mv + 35.0) / 10.0) + 1.0)
-    alpha_n = 0.01 * _vtrap(-(v_mv + 55.0), 10.0)
-    beta_n = 0.125 * math.exp(-(v_mv + 65.0) / 80.0)
+    """(alpha_m, beta_m, alpha_h, beta_h, alpha_n, beta_n) in 1/ms at 6.3 C.
+
+    Three exponentials per v, not six (vexp: see models/vector_exp.py): exp(-(v+55)/10) and
+    exp(-(v+35)/10) are exp(-(v+40)/10) times exp(-1.5) and exp(0.5), exp(-(v+65)/20) is
+    exp(-(v+65)/80) to the 4th; each within a few ulp of its own exp."""
+    x_m = -(v_mv + 40.0)
+    e10 = vexp(x_m / 10.0)
+    e80 = vexp(-(v_mv + 65.0) / 80.0)
+    e80_2 = e80 * e80
+    alpha_m = 0.1 * _vtrap(x_m, 10.0, e10)
+    beta_m = 4.0 * vexp(-(v_mv + 65.0) / 18.0)
+    alpha_h = 0.07 * (e80_2 * e80_2)
+    beta_h = 1.0 / (e10 * _EXP_0_5 + 1.0)
+    alpha_n = 0.01 * _vtrap(-(v_mv + 55.0), 10.0, e10 * _EXP_M1_5)
+    beta_n = 0.125 * e80
     return alpha_m, beta_m, alpha_h, beta_h, alpha_n, beta_n
 
 
-@njit(cache=True, inline="always")
+@njit(**_JIT)
 def _gate(x, alpha, beta, q, dt_ms):
     """Rush-Larsen: the gate's exact solution over dt for rates held at alpha, beta."""
     rate = q * (alpha + beta)
     x_inf = alpha / (alpha + beta)
-    return x_inf + (x - x_inf) * math.exp(-dt_ms * rate)
+    return x_inf + (x - x_inf) * vexp(-dt_ms * rate)
 
 
-@njit(cache=True, inline="always")
+@njit(**_JIT)
 def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius, v_spike_mv, dt_ms):
-    """One step of dt_ms: gates exactly at the old v, then v exactly for the new gates."""
-    # pow per cell-step costs as much as two gates: skipped at the classic temperature
-    q = 1.0 if celsius == 6.3 else 3.0 ** ((celsius - 6.3) / 10.0)
+    """One step of dt_ms: gates exactly at the old v, then v exactly for the new gates.
+
+    Branch-free, every exp a vexp, so that the composed kernel's loop over cells vectorises."""
+    # 3 ** ((celsius - 6.3) / 10) as an exp (libm's pow would keep the loop scalar): exactly
+    # 1.0 at the classic temperature (vexp(0.0) is 1.0)
+    q = vexp((celsius - 6.3) / 10.0 * _LN3)
     a_m, b_m, a_h, b_h, a_n, b_n = rates(v_mv)
     m = _gate(m, a_m, b_m, q, dt_ms)
     h = _gate(h, a_h, b_h, q, dt_ms)
@@ -86,9 +109,9 @@ def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_
     g_k_open = g_k * n2 * n2
     g_total = g_na_open + g_k_open + g_l
     v_inf = (g_na_open * e_na_mv + g_k_open * e_k_mv + g_l * e_l_mv + i_in) / g_total
-    v_mv = v_inf + (v_mv - v_inf) * math.exp(-dt_ms * g_total / c_m)
-    if v_mv < v_spike_mv:
-        latch = 0.0  # back below the crossing level: the next upward crossing is an event
+    v_mv = v_inf + (v_mv - v_inf) * vexp(-dt_ms * g_total / c_m)
+    # back below the crossing level: the next upward crossing is an event
+    latch = pick(v_mv < v_spike_mv, 0.0, latch)
     return v_mv, m, h, n, latch
 
 
@@ -147,3 +170,14 @@ SPEC = ModelSpec(
 )
 
 MODEL = register_spec(SPEC)
+
+
+def _guard_kernel_cache() -> None:
+    # the rate functions compile in vector_exp's vexp; numba's cache keys on this file only
+    from worminator import kernel_cache
+
+    sources = [kernel_cache.module_path(m) for m in ("models.hh", "models.vector_exp")]
+    kernel_cache.refresh([step, rates, _gate, _vtrap], sources, ("hh",), "hh")
+
+
+_guard_kernel_cache()
