@@ -32,12 +32,10 @@ import numpy as np
 from numba import njit
 from numba._dispatcher import compute_fingerprint
 
-from worminator.body.motor_map import KIND_BUSBICE
 from worminator.body.records import as_args
 from worminator.engine.kernels import chosen_sets_csr
 from worminator.kernel_calls import address_of, call_none_at
-from worminator.loop.fused import program_action
-from worminator.loop.trajectory import ACTION_CODE
+from worminator.loop.fused import write_row
 
 #: the most brain ticks per kernel call after a period's first (bounds the scratch: a
 #: period of hh at 0.025 ms is 8000 ticks)
@@ -49,8 +47,6 @@ SPARSE_MAX_FRACTION = 1 / 3
 
 #: the (address, tag) passed for a callee that is not called
 NO_CALL = (0, 0)
-
-_NONE, _DRIVE = ACTION_CODE["none"], ACTION_CODE["drive"]
 
 
 def tick_chunks(steps: int) -> tuple[int, int, int]:
@@ -120,16 +116,8 @@ def run_contract_periods(n_periods, t0, lo, substeps, physics_dt, steps, head, m
     """
     (buf, tk, no, lf, rf, zeros, inst_ptr, inst_cell, no_inst, no_cell, sh1, sh_chunk, sh_rest, m1, m_chunk, m_rest,
      a1, a_chunk, a_rest) = scratch
-    ox, oy, oh, ov, ow, otouch, oticked, oaction, oml, omr, oxo, oyo, oho = out
     fire_choice, touch_outcome, observed, oobs = sensed
-    n_obs = observed.shape[1]
-    kind = act_state.motor_kind
-    outcome = act_state.outcome
-    x, y, heading = act_state.x_m, act_state.y_m, act_state.heading_rad
-    v, w = act_state.v_mps, act_state.omega_radps
-    prog = act_state.prog
     busy = act_state.busy
-    x_odom, y_odom, heading_odom = act_state[23], act_state[24], act_state[25]
     b = touch.shape[0]
     n_full = 0
     if m_chunk.shape[0] > 0:
@@ -166,33 +154,7 @@ def run_contract_periods(n_periods, t0, lo, substeps, physics_dt, steps, head, m
         for _ in range(substeps - 1):
             call_none_at(calls[1], (zeros, zeros, no, no, True, physics_dt) + as_args(act_state))
         # 4. the trajectory row
-        row = t0 + p
-        for k in range(b):
-            col = lo + k
-            ticked = tk[k]
-            if ticked:
-                touch[k] = outcome[k] == touch_outcome
-            ox[row, col] = x[k]
-            oy[row, col] = y[k]
-            oh[row, col] = heading[k]
-            ov[row, col] = v[k]
-            ow[row, col] = w[k]
-            otouch[row, col] = ticked and touch[k]
-            oticked[row, col] = ticked
-            if not ticked:
-                oaction[row, col] = _NONE
-                oml[row, col] = 0
-                omr[row, col] = 0
-            else:
-                oaction[row, col] = program_action(prog, k) if kind == KIND_BUSBICE else _DRIVE
-                # step() records the sums as int64 (a cast: truncation)
-                oml[row, col] = np.int64(lf[k])
-                omr[row, col] = np.int64(rf[k])
-            oxo[row, col] = x_odom[k]
-            oyo[row, col] = y_odom[k]
-            oho[row, col] = heading_odom[k]
-            for j in range(n_obs):
-                oobs[row, col, j] = observed[k, j]
+        write_row(out, t0 + p, lo, tk, touch, touch_outcome, act_state, observed, oobs, lf, rf)
     return n_periods
 
 

@@ -44,7 +44,7 @@ from worminator.body.world import act_kernel
 from worminator.engine.kernels import chosen_sets_csr
 from worminator.kernel_calls import address_of, call_none_at
 from worminator.loop.trajectory import ACTION_CODE
-from worminator.models.busbice import _lanes_blocks, _run_busbice_range, n_lane_blocks
+from worminator.models.busbice import LANE_BLOCK, _lanes_blocks, _run_busbice_range, n_lane_blocks
 
 #: fewer ticking brains than this in a slice: the per-instance kernel (a lane block costs
 #: the same for 1 brain as for 64).
@@ -66,6 +66,8 @@ LANES_MIN_SLICE = 16
 
 #: the (address, tag) passed for a callee that is not called (a small slice's lane kernel)
 NO_CALL = (0, 0)
+
+
 
 #: the trajectory columns run_periods writes, in the order of its ``out`` tuple.
 OUT_COLUMNS = ("x_m", "y_m", "heading_rad", "v_mps", "omega_radps", "touch", "ticked", "action", "motor_left",
@@ -94,6 +96,50 @@ def program_action(prog, i):
     return code
 
 
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def write_row(out, row, lo, tk, touch, touch_outcome, act_state, observed, oobs, ml, mr):
+    """Trajectory row ``row`` of robots lo..lo+b-1 after a period, as ``step()`` records it
+    (the one writer of :func:`run_periods` and ``contract_periods.run_contract_periods``).
+
+    out: the trajectory arrays (n_ticks, B) in OUT_COLUMNS order; tk: (b,) which robots'
+    brains ticked; touch: (b,) their last touch outcome, updated where ticked (the outcome
+    is act_state.outcome == touch_outcome); observed (b, C) into oobs (n_ticks, B, C);
+    ml, mr: (b,) the period's motor sums, of any dtype: recorded as int64 (a cast:
+    truncation, as step() records float sums), 0 where the robot did not tick."""
+    ox, oy, oh, ov, ow, otouch, oticked, oaction, oml, omr, oxo, oyo, oho = out
+    kind = act_state.motor_kind
+    outcome = act_state.outcome
+    x, y, heading = act_state.x_m, act_state.y_m, act_state.heading_rad
+    v, w = act_state.v_mps, act_state.omega_radps
+    prog = act_state.prog
+    x_odom, y_odom, heading_odom = act_state[23], act_state[24], act_state[25]
+    for k in range(tk.shape[0]):
+        col = lo + k
+        ticked = tk[k]
+        if ticked:
+            touch[k] = outcome[k] == touch_outcome
+        ox[row, col] = x[k]
+        oy[row, col] = y[k]
+        oh[row, col] = heading[k]
+        ov[row, col] = v[k]
+        ow[row, col] = w[k]
+        otouch[row, col] = ticked and touch[k]
+        oticked[row, col] = ticked
+        if not ticked:
+            oaction[row, col] = _NONE
+            oml[row, col] = 0
+            omr[row, col] = 0
+        else:
+            oaction[row, col] = program_action(prog, k) if kind == KIND_BUSBICE else _DRIVE
+            oml[row, col] = np.int64(ml[k])
+            omr[row, col] = np.int64(mr[k])
+        oxo[row, col] = x_odom[k]
+        oyo[row, col] = y_odom[k]
+        oho[row, col] = heading_odom[k]
+        for j in range(observed.shape[1]):
+            oobs[row, col, j] = observed[k, j]
+
+
 @njit(cache=True)
 def classify_programs(prog, out):
     """out[i] = :func:`program_action` of every robot."""
@@ -111,22 +157,28 @@ def _first_fault(overflow, n_rows):
 
 
 @njit(cache=True, nogil=True, boundscheck=False, inline="always")
-def _load_rows(accT, lo, own):
-    """own[k, i] = accT[i, lo + k]: the slice's state, robot-major. own: (b, N). In tiles
-    of 8 cells (one cache line of an own row written whole, 8 accT rows read as streams)."""
+def _load_rows(accT, lo, own, room):
+    """own[k, i] = accT[i, lo + k]: the slice's state, robot-major. own: (b, N), of any
+    integer dtype (a narrower one cuts). Returns whether every value v has |v| <= room.
+    In tiles of 8 cells (8 accT rows read as streams, each own row written a line at a time)."""
     n_cells = accT.shape[0]
+    lo_v, hi_v = room, -room
     for i0 in range(0, n_cells, 8):
         i1 = min(i0 + 8, n_cells)
         for k in range(own.shape[0]):
             for i in range(i0, i1):
-                own[k, i] = accT[i, lo + k]
+                v = accT[i, lo + k]
+                lo_v = min(lo_v, v)
+                hi_v = max(hi_v, v)
+                own[k, i] = v
+    return -room <= lo_v and hi_v <= room
 
 
 @njit(cache=True, nogil=True, boundscheck=False, inline="always")
-def _odd_lines(n):
-    """n rounded up to an odd number of 8-element (64-byte int64) cache lines."""
-    lines = (n + 7) // 8
-    return 8 * (lines + 1 - lines % 2)
+def _odd_lines(n, per_line):
+    """n rounded up to an odd number of cache lines of per_line elements (64 bytes)."""
+    lines = (n + per_line - 1) // per_line
+    return per_line * (lines + 1 - lines % 2)
 
 
 @njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -138,6 +190,46 @@ def _store_rows(own, accT, lo):
         for k in range(own.shape[0]):
             for i in range(i0, i1):
                 accT[i, lo + k] = own[k, i]
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _gather(own, lanes, lo, n_act, work):
+    """work[i, q] = own[lanes[q] - lo, i] for the n_act ticking brains."""
+    n_cells = own.shape[1]
+    for q in range(n_act):
+        k = lanes[q] - lo
+        for i in range(n_cells):
+            work[i, q] = own[k, i]
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _lanes_fit(work, n_act, room):
+    """Whether every value v of lanes 0..n_act-1 of work (N, >= n_act) has |v| <= room. The
+    running bounds in work's own dtype, each row's lanes contiguous: SIMD min/max (kept in
+    the gather's loop, as int64 and a scalar chain across strided stores, they made the
+    gather 3x slower)."""
+    lo_v = work[0, 0]
+    hi_v = work[0, 0]
+    for i in range(work.shape[0]):
+        row = work[i]
+        for q in range(n_act):
+            lo_v = min(lo_v, row[q])
+            hi_v = max(hi_v, row[q])
+    return -room <= lo_v and hi_v <= room
+
+
+@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _scatter(work, lanes, lo, n_act, own):
+    """own[lanes[q] - lo, i] = work[i, q]: the inverse of :func:`_gather`."""
+    n_cells = own.shape[1]
+    for q in range(n_act):
+        k = lanes[q] - lo
+        for i in range(n_cells):
+            own[k, i] = work[i, q]
+
+
+#: the layouts of a slice's brain state during a run_periods call (see there)
+_IN_ACC, _OWN, _OWN_NARROW = 0, 1, 2
 
 
 def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
@@ -161,6 +253,10 @@ def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_si
         np.zeros(b, np.int64),  # 13 left sums (int64, as recorded)
         np.zeros(b, np.int64),  # 14 right
         np.zeros((1, b), np.bool_),  # 15 ticked, as the lane kernel's active mask
+        # 16 the (address, tag) of the lane kernel on int16 state (run_periods' narrow
+        # layout), or NO_CALL: set by Periods at each call, beside ``calls`` (whose four
+        # entries the runner's compile of the period loop in a child process also types)
+        np.zeros(2, np.int64),
     )
 
 
@@ -189,17 +285,11 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     """
     (accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells,
      right_cells, reset_cells, headroom, weight) = brain
-    (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr, mask) = scratch
-    ox, oy, oh, ov, ow, otouch, oticked, oaction, oml, omr, oxo, oyo, oho = out
+    (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr, mask,
+     narrow_at) = scratch
+    narrow_call = (narrow_at[0], narrow_at[1])
     fire_choice, touch_outcome, observed, oobs = sensed
-    n_obs = observed.shape[1]
-    kind = act_state.motor_kind
-    outcome = act_state.outcome
-    x, y, heading = act_state.x_m, act_state.y_m, act_state.heading_rad
-    v, w = act_state.v_mps, act_state.omega_radps
-    prog = act_state.prog
     busy = act_state.busy
-    x_odom, y_odom, heading_odom = act_state[23], act_state[24], act_state[25]
     acc = accT.T  # (B, N): the per-instance kernel's view
     b = touch.shape[0]
     z1 = np.zeros(2, np.int64)
@@ -207,19 +297,43 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     ev = np.zeros(0, accT.dtype)
     e3 = np.zeros((0, 0, 0), accT.dtype)
     e3b = np.zeros((0, 0, 0), np.bool_)
-    # The slice's brain state lives in one of two layouts during this call. accT (N, B) is
-    # cells-major: the lane kernel ticks a block of 64 consecutive robots there in place,
-    # but a scattered set of ticking robots is 64 columns per cell row, a cache line each.
-    # ``own`` (b, N) is the slice's state robot-major: gathering a ticking brain into the
-    # ``work`` block is one contiguous row (about 4x less memory traffic than the columns,
-    # and it streams). A brain's numbers do not depend on its lane or block (the lanes are
-    # independent), so where the state lives changes no result.
+    ev16 = np.zeros(0, np.int16)
+    e3_16 = np.zeros((0, 0, 0), np.int16)
+    # The slice's brain state lives in one of three layouts during this call (``layout``).
+    # _IN_ACC: accT (N, B), cells-major: the lane kernel ticks a block of 64 consecutive
+    # robots there in place, but a scattered set of ticking robots is 64 columns per cell
+    # row, a cache line each. _OWN: ``own`` (b, N), robot-major: gathering a ticking brain
+    # into the ``work`` block is one contiguous row (about 4x less memory traffic than the
+    # columns, and it streams). _OWN_NARROW: the same in int16 (``own16``, ``work16``),
+    # while every value is small enough that a tick cannot leave int16 (below): a quarter
+    # of the int64 traffic, a slice's whole state (b = 512: 400 KB) in a core's L2, and
+    # the lane kernel's vectors a quarter as wide (a block ticks about 2.5x faster).
+    # A brain's numbers depend neither on its lane or block (the lanes are independent)
+    # nor on the state's width while no value wraps, so where the state lives changes no
+    # result.
     n_cells = accT.shape[0]
     own = np.empty((b, n_cells), accT.dtype)
+    # whole blocks, idle lanes masked: the lane kernel ticks every block in place (a last,
+    # partial block would be copied into a padded block and back, per period)
+    n_pad_max = n_lane_blocks(b) * LANE_BLOCK
     # the gathered block's rows: an odd number of cache lines apart (a row stride of a
-    # multiple of 4 KiB, b = 512 int64 lanes, put every row of a column in one L1 set)
-    work_flat = np.empty(n_cells * (_odd_lines(b) + 8), accT.dtype)
-    in_acc = True  # accT holds the slice's current state (else own does, to the call's end)
+    # multiple of 4 KiB, b = 512 int64 lanes, put every row of a column in one L1 set);
+    # zeroed once: the padding lanes are read (never kept) by the lane kernel
+    work_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 8), accT.dtype)
+    g_active = np.zeros((1, n_pad_max), np.bool_)  # the gathered lanes that tick
+    g_ptr = np.zeros(n_pad_max + 1, np.int64)  # their electrode sets (padding: empty)
+    g_motor = np.zeros((1, n_pad_max, 2), np.int64)
+    # The narrow layout is used while every value v of the slice has |v| <= room16: a tick
+    # adds less than max_in in magnitude to a cell (the plan's headroom is the state
+    # dtype's maximum less max_in; the lane kernel sums in int16 then, so its arithmetic is
+    # the same at either width), so the ticked value still fits int16 and nothing wraps;
+    # a gathered brain past room16 sends the slice back to the int64 layout. The narrow lane
+    # kernel is passed where the plan sums in 16 bits or fewer and the slice has one.
+    has_narrow = narrow_at[0] != 0
+    room16 = max(np.int64(32767) - (np.int64(np.iinfo(accT.dtype).max) - np.int64(headroom)), np.int64(-1))
+    own16 = np.empty((b if has_narrow else 0, n_cells), np.int16)
+    work16_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 32) if has_narrow else 0, np.int16)
+    layout = _IN_ACC
     # a slice under LANES_MIN_SLICE robots has no lane kernel (Periods passes NO_CALL for it)
     has_lane_kernel = calls[3] != NO_CALL
     fault[0] = -1
@@ -238,71 +352,114 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 choice[n_act] = fire_choice[k]
                 n_act += 1
         if 0 < n_act and (n_act < PER_INSTANCE_MAX or not has_lane_kernel):
+            if layout == _OWN_NARROW:
+                # the per-instance kernel ticks in int64: its result must fit own16 again
+                small = True
+                for q in range(n_act):
+                    k = lanes[q] - lo
+                    for i in range(n_cells):
+                        vi = own16[k, i]
+                        small &= -room16 <= vi and vi <= room16
+                if not small:
+                    _store_rows(own16, accT, lo)
+                    _load_rows(accT, lo, own, 0)
+                    layout = _OWN
             for q in range(n_act):
                 r = lanes[q]
                 k = r - lo
-                if not in_acc:  # the per-instance kernel reads robot r's column of accT
+                # the per-instance kernel reads robot r's column of accT
+                if layout == _OWN:
                     for i in range(n_cells):
                         accT[i, r] = own[k, i]
+                elif layout == _OWN_NARROW:
+                    for i in range(n_cells):
+                        accT[i, r] = own16[k, i]
                 # robot r's electrode set at inst_ptr[r:r+2], the entries its kernel reads
                 n = chosen_sets_csr(fire_ptr, fire_cells, choice[q:q + 1], inst_ptr[r:r + 2], inst_cell)
                 call_none_at(calls[2],
                          (r, r + 1, acc, threshold, can_fire, out_ptr, out_post, weight, synchronous, left_cells,
                          right_cells, reset_cells, active, z1, e, inst_ptr, inst_cell[:n], z1, e, ev, e, ev,
                          headroom, e, e3, e3b, motor, overflow))
-                if not in_acc:
+                if layout == _OWN:
                     for i in range(n_cells):
                         own[k, i] = accT[i, r]
+                elif layout == _OWN_NARROW:
+                    for i in range(n_cells):
+                        own16[k, i] = accT[i, r]
                 if overflow[r, 0] >= 0:
                     fault[0], fault[1], fault[2] = p, overflow[r, 1], r
-                    if not in_acc:
+                    if layout == _OWN:
                         _store_rows(own, accT, lo)
+                    elif layout == _OWN_NARROW:
+                        _store_rows(own16, accT, lo)
                     return p
                 ml[r - lo] = motor[0, r, 0]
                 mr[r - lo] = motor[0, r, 1]
         elif n_act > 0:
             # the lane kernel: over the whole slice in place (idle lanes masked) when many
-            # tick, else over just the ticking brains, gathered into ``work`` (every lane
-            # active) and put back after. One call site for both, with arguments of the same
-            # types (strided 'A' views of the state and the mask): the lane kernel compiles
-            # once, and its inlined call is lowered once, not twice.
-            in_place = in_acc and n_act >= IN_PLACE_MIN_FRACTION * b
+            # tick, else over just the ticking brains, gathered into a work block (padding
+            # lanes idle) and put back after. One call site per state width, with arguments
+            # of the same types (strided 'A' views of the state and the mask): the lane
+            # kernel compiles once per width.
+            in_place = layout == _IN_ACC and n_act >= IN_PLACE_MIN_FRACTION * b
+            narrow = False
             if in_place:
                 for k in range(b):
                     mask[0, k] = tk[k]
                 n_lanes = b
                 n = chosen_sets_csr(fire_ptr, fire_cells, fire_choice, inst_ptr[:b + 1], inst_cell)
-                state, lane_active = accT[:, lo:lo + b], mask[:, :b]
+                call_none_at(calls[3],
+                         (0, n_lane_blocks(n_lanes), accT[:, lo:lo + b], e, threshold, can_fire, in_ptr, in_pre,
+                         in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells,
+                         mask[:, :b], z1, e, inst_ptr[:b + 1], inst_cell[:n], z1, e, ev, e, ev, headroom, e, e3,
+                         e3b, motor[:, :n_lanes], overflow))
             else:
-                if in_acc:
-                    _load_rows(accT, lo, own)
-                    in_acc = False
-                stride = _odd_lines(n_act)
-                work = work_flat[:n_cells * stride].reshape((n_cells, stride))
-                for q in range(n_act):
-                    k = lanes[q] - lo
-                    for i in range(n_cells):
-                        work[i, q] = own[k, i]
-                n_lanes = n_act
-                n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], inst_ptr[:n_act + 1], inst_cell)
-                state, lane_active = work[:, :n_act], active[:, :n_act]
-            # busbice.tick_lanes' call of the lane kernel, through its address
-            call_none_at(calls[3],
-                     (0, n_lane_blocks(n_lanes), state, e, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
-                     out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells, lane_active, z1, e,
-                     inst_ptr[:n_lanes + 1], inst_cell[:n], z1, e, ev, e, ev, headroom, e, e3, e3b,
-                     motor[:, :n_lanes], overflow))
-            if not in_place:
-                for q in range(n_act):
-                    k = lanes[q] - lo
-                    for i in range(n_cells):
-                        own[k, i] = work[i, q]
+                if layout == _IN_ACC:
+                    layout = _OWN
+                    if has_narrow and _load_rows(accT, lo, own16, room16):
+                        layout = _OWN_NARROW
+                    else:
+                        _load_rows(accT, lo, own, 0)
+                n_lanes = n_lane_blocks(n_act) * LANE_BLOCK
+                for q in range(n_lanes):
+                    g_active[0, q] = q < n_act
+                n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], g_ptr[:n_act + 1], inst_cell)
+                for q in range(n_act + 1, n_lanes + 1):
+                    g_ptr[q] = g_ptr[n_act]
+                if layout == _OWN_NARROW:
+                    stride = _odd_lines(n_lanes, 32)
+                    work16 = work16_flat[:n_cells * stride].reshape((n_cells, stride))
+                    _gather(own16, lanes, lo, n_act, work16)
+                    narrow = _lanes_fit(work16, n_act, room16)
+                    if not narrow:  # a value past room16: the int64 layout from here on
+                        _store_rows(own16, accT, lo)
+                        _load_rows(accT, lo, own, 0)
+                        layout = _OWN
+                if narrow:
+                    call_none_at(narrow_call,
+                             (0, n_lane_blocks(n_lanes), work16[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre,
+                             in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
+                             reset_cells, g_active[:, :n_lanes], z1, e, g_ptr[:n_lanes + 1], inst_cell[:n], z1, e,
+                             ev16, e, ev16, headroom, e, e3_16, e3b, g_motor[:, :n_lanes], overflow))
+                    _scatter(work16, lanes, lo, n_act, own16)
+                else:
+                    stride = _odd_lines(n_lanes, 8)
+                    work = work_flat[:n_cells * stride].reshape((n_cells, stride))
+                    _gather(own, lanes, lo, n_act, work)
+                    call_none_at(calls[3],
+                             (0, n_lane_blocks(n_lanes), work[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre,
+                             in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
+                             reset_cells, g_active[:, :n_lanes], z1, e, g_ptr[:n_lanes + 1], inst_cell[:n], z1, e,
+                             ev, e, ev, headroom, e, e3, e3b, g_motor[:, :n_lanes], overflow))
+                    _scatter(work, lanes, lo, n_act, own)
             f = _first_fault(overflow, n_lane_blocks(n_lanes))
             if f >= 0:
                 fault[0], fault[1] = p, overflow[f, 1]
                 fault[2] = lo + overflow[f, 2] if in_place else lanes[overflow[f, 2]]
-                if not in_acc:
+                if layout == _OWN:
                     _store_rows(own, accT, lo)
+                elif layout == _OWN_NARROW:
+                    _store_rows(own16, accT, lo)
                 return p
             if in_place:
                 for k in range(b):
@@ -312,8 +469,8 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             else:
                 for q in range(n_act):
                     k = lanes[q] - lo
-                    ml[k] = motor[0, q, 0]
-                    mr[k] = motor[0, q, 1]
+                    ml[k] = g_motor[0, q, 0]
+                    mr[k] = g_motor[0, q, 1]
         # 3. motor programs and physics
         for k in range(b):
             lf[k] = ml[k]
@@ -322,34 +479,11 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
         for _ in range(substeps - 1):
             call_none_at(calls[1], (zeros, zeros, no, no, True, physics_dt) + as_args(act_state))
         # 4. the trajectory row
-        row = t0 + p
-        for k in range(b):
-            col = lo + k
-            ticked = tk[k]
-            if ticked:
-                touch[k] = outcome[k] == touch_outcome
-            ox[row, col] = x[k]
-            oy[row, col] = y[k]
-            oh[row, col] = heading[k]
-            ov[row, col] = v[k]
-            ow[row, col] = w[k]
-            otouch[row, col] = ticked and touch[k]
-            oticked[row, col] = ticked
-            if not ticked:
-                oaction[row, col] = _NONE
-            elif kind == KIND_BUSBICE:
-                oaction[row, col] = program_action(prog, k)
-            else:
-                oaction[row, col] = _DRIVE
-            oml[row, col] = ml[k]
-            omr[row, col] = mr[k]
-            oxo[row, col] = x_odom[k]
-            oyo[row, col] = y_odom[k]
-            oho[row, col] = heading_odom[k]
-            for j in range(n_obs):
-                oobs[row, col, j] = observed[k, j]
-    if not in_acc:
+        write_row(out, t0 + p, lo, tk, touch, touch_outcome, act_state, observed, oobs, ml, mr)
+    if layout == _OWN:
         _store_rows(own, accT, lo)
+    elif layout == _OWN_NARROW:
+        _store_rows(own16, accT, lo)
     return n_periods
 
 
@@ -375,9 +509,33 @@ class Periods:
         self._calls: dict = {}
 
     def addresses(self, physics_dt, brain, sense_state, act_state, scratch) -> tuple:
-        """(sense, act, per-instance brain, lane brain) addresses for these arguments."""
-        return tuple(NO_CALL if k is None else address_of(k, a)
-                     for k, a in self.callees(physics_dt, brain, sense_state, act_state, scratch))
+        """(sense, act, per-instance brain, lane brain) addresses for these arguments, and
+        the narrow lane brain's (run_periods reads it from scratch[16])."""
+        callees = self.callees(physics_dt, brain, sense_state, act_state, scratch)
+        callees.append(self.narrow_callee(brain, scratch))
+        found = tuple(NO_CALL if k is None else address_of(k, a) for k, a in callees)
+        return found[:4], found[4]
+
+    @staticmethod
+    def narrow_callee(brain, scratch) -> tuple:
+        """(kernel, args) of the lane kernel on int16 state (run_periods' narrow layout),
+        or (None, None) where run_periods cannot use it: no lane kernel (a small slice),
+        sums wider than int16 (the plan's in_w), or a state already that narrow."""
+        accT, in_w = brain[0], brain[5]
+        tk, inst_ptr, inst_cell, motor, overflow, mask = (scratch[i] for i in (1, 8, 9, 11, 12, 15))
+        lanes = scratch[6]
+        if tk.shape[0] < LANES_MIN_SLICE or in_w.dtype.itemsize > 2 or accT.dtype.itemsize <= 2:
+            return (None, None)
+        (_, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous,
+         left_cells, right_cells, reset_cells, headroom, weight) = brain
+        z1, e = np.zeros(2, np.int64), np.zeros(0, np.int64)
+        ev = np.zeros(0, np.int16)
+        e3, e3b = np.zeros((0, 0, 0), np.int16), np.zeros((0, 0, 0), np.bool_)
+        state = types.Array(types.int16, 2, "A")
+        return (_lanes_blocks, (0, 1, state, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr,
+                                out_post, out_w, synchronous, left_cells, right_cells, reset_cells, _strided(mask), z1,
+                                e, inst_ptr, inst_cell, z1, e, ev, e, ev, headroom, e, e3, e3b, _strided(motor),
+                                overflow))
 
     def callees(self, physics_dt, brain, sense_state, act_state, scratch) -> list:
         """[(kernel, args)] of the (sense, act, per-instance brain, lane brain) calls: the
@@ -387,7 +545,7 @@ class Periods:
         (accT, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous,
          left_cells, right_cells, reset_cells, headroom, weight) = brain
         (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr,
-         mask) = scratch
+         mask) = scratch[:16]
         z1, e = np.zeros(2, np.int64), np.zeros(0, np.int64)
         ev = np.zeros(0, accT.dtype)
         e3, e3b = np.zeros((0, 0, 0), accT.dtype), np.zeros((0, 0, 0), np.bool_)
@@ -407,9 +565,10 @@ class Periods:
     def __call__(self, n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act_state, fire_ptr, fire_cells,
                  touch, out, scratch, fault, sensed):
         key = _types_key((physics_dt, brain, sense_state, act_state, scratch))
-        calls = self._calls.get(key)
-        if calls is None:
-            calls = self._calls[key] = self.addresses(physics_dt, brain, sense_state, act_state, scratch)
+        found = self._calls.get(key)
+        if found is None:
+            found = self._calls[key] = self.addresses(physics_dt, brain, sense_state, act_state, scratch)
+        calls, scratch[16][:] = found
         return self.kernel(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act_state, fire_ptr,
                            fire_cells, touch, out, scratch, fault, sensed, calls)
 
