@@ -28,7 +28,11 @@ which LLVM otherwise makes of a kept value: the selects are :func:`select` (one 
 memory operations), and ``run_range`` keeps instance b's own state in two row buffers (the
 integrate loop reads ``c_`` and writes ``n_``, the arrival loop reads ``n_`` and writes
 ``c_``), so that no kept value is stored where it was just loaded from. A model whose step
-calls ``exp`` stays scalar there (numba calls libm per element; no SVML here). Graded
+calls ``math.exp`` stays scalar there (numba calls libm per element; this llvmlite has no
+SVML); :func:`worminator.models.vector_exp.vexp` packs (hh's step uses it). The cell loops
+read and write a few dozen arrays numba cannot prove distinct, so LLVM versions them with
+runtime overlap checks: the kernels compile with LLVM's limit on those raised
+(:data:`VECTORIZE_MEMORY_CHECK_THRESHOLD`; at the default 128 hh's loop stayed scalar). Graded
 transmission computes ``1 + exp(...)`` once per presynaptic cell per tick; each edge divides
 its weight by it (the same numbers as per edge, a tenth of the exps on the C. elegans graph).
 
