@@ -39,6 +39,7 @@ from worminator.models.busbice import (
 )
 from worminator.models.lif import LIFModel, run_lif
 from worminator.models.lif_lanes import run_lif_lanes
+from worminator.models.lif_period import kernel_args as lif_kernel_args
 
 #: batches at least this wide use the lane-parallel (SIMD across instances) busbice kernel.
 LANE_KERNEL_MIN_BATCH = 16
@@ -598,12 +599,14 @@ class Simulation:
         # the readout (fired cells of each list per tick) is counted in the kernel
         motor = np.zeros((n_ticks, B, 2))
         kernel = run_lif_lanes if B >= LANE_KERNEL_MIN_BATCH and self.lane_kernel else run_lif
-        kernel(st["v"], st["i_ext"], st["refractory_left"], p["decay"], p["v_rest_mv"], p["r_m_mohm"],
-               p["v_threshold_mv"], p["v_reset_mv"], p["refractory_ticks"], p["weight_scale_mv"],
-               self.network.indptr, self.network.post, self.network.weight,
-               shared_ptr, shared_cell, inst_ptr, inst_cell, rec, rec_v, rec_spikes, counts,
-               self._left, self._right, motor if self.network.readout is not None else empty3(np.float64),
-               np.zeros((0, 0), bool) if active is None else np.broadcast_to(active, (n_ticks, B)).astype(bool))
+        # the kernels' arguments by name (models/lif_period.py), over every instance
+        args = lif_kernel_args(
+            p, st, self.network, 0, B, shared_ptr=shared_ptr, shared_cell=shared_cell, inst_ptr=inst_ptr,
+            inst_cell=inst_cell, rec_cells=rec, rec_v=rec_v, rec_spikes=rec_spikes, spike_count=counts,
+            left=self._left, right=self._right,
+            motor=motor if self.network.readout is not None else empty3(np.float64),
+            active=np.zeros((0, 0), bool) if active is None else np.broadcast_to(active, (n_ticks, B)).astype(bool))
+        kernel(*args.batch())
         self.spike_count = counts
         self.tick += n_ticks
         return {"state": rec_v if record_cells is not None else None,

@@ -50,7 +50,13 @@ class LIFKernelArgs(NamedTuple):
     motor: Any  # (T, B, 2) float64 or (0, 0, 0)
     active: Any  # (T, B) bool, or (0, 0): all
 
+    def batch(self) -> tuple:
+        """The arguments of ``lif.run_lif`` / ``lif_lanes.run_lif_lanes``: the same, over
+        all instances (no instance range)."""
+        return tuple(self)[_BATCH_START:]
 
+
+_BATCH_START = LIFKernelArgs._fields.index("v")
 _HEAD_END = LIFKernelArgs._fields.index("shared_ptr")
 _MIDDLE = slice(LIFKernelArgs._fields.index("rec_cells"), LIFKernelArgs._fields.index("motor"))
 
@@ -66,15 +72,22 @@ def period_call(params: dict[str, np.ndarray], rows: dict[str, np.ndarray], netw
     from worminator.models.lif import _run_lif_range
     from worminator.models.lif_lanes import _run_lif_lanes_range
 
-    none = np.zeros(0, np.int64)
-    args = LIFKernelArgs(
-        b_lo=0, b_hi=rows["v"].shape[0], v=rows["v"], i_ext=rows["i_ext"], refractory_left=rows["refractory_left"],
+    args = kernel_args(params, rows, network, 0, rows["v"].shape[0],
+                       shared_ptr=None, shared_cell=None, inst_ptr=None, inst_cell=None,  # per call, the loop's
+                       rec_cells=np.zeros(0, np.int64), rec_v=empty3(np.float64), rec_spikes=empty3(np.bool_),
+                       spike_count=spike_count, left=left, right=right, motor=None, active=None)
+    kernel = _run_lif_lanes_range if lanes else _run_lif_range
+    return PeriodCall(kernel, tuple(args[:_HEAD_END]), tuple(args[_MIDDLE]), _run_lif_range if lanes else None)
+
+
+def kernel_args(params: dict[str, np.ndarray], state: dict[str, np.ndarray], network, b_lo: int, b_hi: int,
+                **per_call) -> LIFKernelArgs:
+    """The kernels' arguments for instances b_lo..b_hi-1 of ``state`` (the population's
+    ``v``, ``i_ext``, ``refractory_left``; row views or the whole batch) under ``params`` and
+    ``network``'s CSR; ``per_call``: the fields from ``shared_ptr`` on, by name."""
+    return LIFKernelArgs(
+        b_lo=b_lo, b_hi=b_hi, v=state["v"], i_ext=state["i_ext"], refractory_left=state["refractory_left"],
         decay=params["decay"], v_rest=params["v_rest_mv"], r_m=params["r_m_mohm"],
         v_threshold=params["v_threshold_mv"], v_reset=params["v_reset_mv"],
         refractory_ticks=params["refractory_ticks"], weight_scale=params["weight_scale_mv"],
-        indptr=network.indptr, post=network.post, weight=network.weight,
-        shared_ptr=None, shared_cell=None, inst_ptr=None, inst_cell=None,  # per call, the period loop's
-        rec_cells=none, rec_v=empty3(np.float64), rec_spikes=empty3(np.bool_), spike_count=spike_count,
-        left=left, right=right, motor=None, active=None)
-    kernel = _run_lif_lanes_range if lanes else _run_lif_range
-    return PeriodCall(kernel, tuple(args[:_HEAD_END]), tuple(args[_MIDDLE]), _run_lif_range if lanes else None)
+        indptr=network.indptr, post=network.post, weight=network.weight, **per_call)
