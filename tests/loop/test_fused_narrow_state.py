@@ -5,6 +5,7 @@ not: both, and the switch, give step()'s numbers."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from worminator.connectome import load
 from worminator.loop import ClosedLoop, LoopConfig
@@ -50,15 +51,20 @@ def _with_sink(weight: int):
                         synapse_class=np.r_[worm.synapse_class, ["chemical"] * len(pres)])
 
 
-def test_values_past_the_int16_room_go_back_to_int64_and_equal_stepping():
+@pytest.mark.parametrize("n_robots", [130, 512])
+def test_values_past_the_int16_room_go_back_to_int64_and_equal_stepping(n_robots):
     # the sink's in-weights (8 x 1500) leave the narrow layout a room of 32767 - (2 * 12000
     # + 1); brains start inside it and the sink leaves it, and then int16, as their
     # interneurons fire: during a compiled call (the gather's and the per-instance path's
     # checks) and between calls (the load's). Without the checks the sink wraps in int16
     # (its state differs from step()'s; nothing else does: it drives nothing). Random
     # initial states: the brains drift apart, so a minority ticks (gathered) per period.
+    # 130 robots (slices of 65): periods of fewer than PER_INSTANCE_MAX ticking brains are
+    # common, so the per-instance path's check or the gather's (either) sends the slice
+    # back to int64 in time (both removed: fails); 512 (slices of 256): such periods are
+    # rare, and the gather's check alone does (it removed: fails).
     worm = _with_sink(1500)
-    cfg = LoopConfig(n_robots=130, duration_s=60.0, seed=1, random_initial_state=True)
+    cfg = LoopConfig(n_robots=n_robots, duration_s=60.0, seed=1, random_initial_state=True)
     fast, slow = _pair(cfg, connectome=worm)
     assert fast.sim.busbice_plan()[5].dtype == np.int16
     room = _room16(fast)
