@@ -373,12 +373,14 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
     """The threshold pass over every cell i of the block: fired[i] = bits of the active
     lanes with |a[i]| > thr[i], fmask[i] the same lanes as all-ones elements (see _pull).
     thr (N,) in a's dtype; a cell that may not fire has thr = a's max (|a| never exceeds it).
-    Returns 1 if some active lane of some cell has |a| > headroom (compared unsigned: |min|
-    counts), else 0 (an idle lane does not tick, so it cannot overflow).
+    Returns 1 if some active lane of some cell has |a| > headroom, else 0 (an idle lane
+    does not tick, so it cannot overflow). |min| wraps to min and does not count, as in
+    the row kernel (the guard keeps |a| <= max, so min is never reached by ticking).
 
     One loop in LLVM rather than a call per cell: the overflow guard is then a running
-    unsigned max per lane, kept in registers and compared once per tick, where a compare,
-    pack and test per cell cost about as much as the threshold itself."""
+    signed max of |a| per lane, kept in registers and compared once per tick, where a
+    compare, pack and test per cell cost about as much as the threshold itself (signed,
+    not unsigned: AVX2 has no unsigned 64-bit max, and its emulation doubled the cost)."""
     sig = types.int64(a, fired, fmask, active, thr, headroom)
 
     def codegen(context, builder, sig, args):
@@ -390,7 +392,7 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
         mv = _lanes(context, sig.args[2].dtype)
         hr = context.cast(builder, args[5], sig.args[5], sig.args[0].dtype)
         on = _bits(builder, args[3])
-        widest = cgutils.alloca_once(builder, sv)  # running unsigned max of |a|, promoted to registers
+        widest = cgutils.alloca_once(builder, sv)  # running max of |a|, promoted to registers
         builder.store(_zeros(sv), widest)
         n = cgutils.unpack_tuple(builder, a_a.shape)[0]
         with cgutils.for_range(builder, n) as loop:
@@ -402,8 +404,8 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
             builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [i]))
             _vstore(builder, builder.sext(fl, mv), _row_ptr(builder, m_a, i, mv))
             w = builder.load(widest)
-            builder.store(builder.select(builder.icmp_unsigned(">", av, w), av, w), widest)
-        bad = builder.and_(builder.icmp_unsigned(">", builder.load(widest), _splat(builder, hr, sv)), on)
+            builder.store(builder.select(builder.icmp_signed(">", av, w), av, w), widest)
+        bad = builder.and_(builder.icmp_signed(">", builder.load(widest), _splat(builder, hr, sv)), on)
         bad = builder.bitcast(bad, _I64)
         return builder.zext(builder.icmp_unsigned("!=", bad, ir.Constant(_I64, 0)), _I64)
 
