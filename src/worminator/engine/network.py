@@ -522,9 +522,10 @@ def _resolve_readout(net: Network, readout) -> MotorReadout | None:
         left_spec, right_spec = readout
         left, right = net.select(left_spec), net.select(right_spec)
     owner = net.population_of()
-    readout_models = {net.populations[k].model.name for k in owner[np.union1d(left, right)]}
-    if readout_models == {"busbice"} and name != "motor-neurons":
-        # Muscles never fire: Busbice reads their accumulators and resets them.
+    readout_models = [net.populations[k].model for k in np.unique(owner[np.union1d(left, right)])]
+    if readout_models and all(m.readout_state for m in readout_models) and name != "motor-neurons":
+        # Muscles never fire: Busbice reads their accumulators and resets them (the model
+        # declares it: NeuronModel.readout_state).
         return MotorReadout(left, right, variable="state", reset=True, name=name)
     if any((s := spec_of(net.populations[k].model)) is not None and s.readout is not None
            for k in np.unique(owner[np.union1d(left, right)])):

@@ -88,6 +88,10 @@ class NeuronModel(ABC):
     #: the simulation's tick plan (busbice's, :meth:`Simulation.busbice_plan`);
     #: None: none, :meth:`worminator.loop.runner.ClosedLoop.run` steps it from Python.
     period_loop: ClassVar[str | None] = "contract"
+    #: whether a motor readout of this model's cells alone reads their primary state and
+    #: resets it each tick (busbice: its muscles never fire, they accumulate); False: the
+    #: readout counts the listed cells' firing (or a non-spiking model's ModelSpec.readout)
+    readout_state: ClassVar[bool] = False
 
     @abstractmethod
     def params(self, cells: tuple[str, ...], overrides: dict[str, Any] | None = None) -> dict[str, np.ndarray]:

@@ -74,6 +74,7 @@ class BusbiceModel(NeuronModel):
     primary_dtype: ClassVar[Any] = np.int64
     #: the compiled closed loop ticks it in loop.fused from Simulation.busbice_plan
     period_loop: ClassVar[str | None] = "fused"
+    readout_state: ClassVar[bool] = True  # muscles accumulate, never fire: the readout reads and resets them
 
     def __init__(self, order: str = "file", dtype=np.int64) -> None:
         if order not in ORDERS:
