@@ -69,7 +69,8 @@ class BrainCore:
 
     def __init__(self, params: dict[str, Any], log=None, compiled: bool = True) -> None:
         """``compiled``: tick with :func:`~worminator.ros.tick.busbice_tick_one` where the
-        simulation has a busbice plan (False: always ``Simulation.step``, the reference)."""
+        simulation's model offers the ``"fused"`` period loop (``Simulation.period_loop``;
+        False: always ``Simulation.step``, the reference)."""
         from worminator.body.motor_map import load_motor_map
         from worminator.body.robots import load_robot
         from worminator.body.sensor_map import load_sensor_map
@@ -157,8 +158,8 @@ class BrainCore:
         self.executor.step(0.01)
         self.sim.reset()
         self._analogue.reset()
-        if self.compiled:
-            self.sim.busbice_plan()  # the plan follows the state array, which reset replaced
+        if self._fused():
+            self.sim.fused_plan()  # the plan follows the state array, which reset replaced
         self.executor.reset()
         if self.senses is not None:
             self.senses.reset()
@@ -264,12 +265,11 @@ class BrainCore:
         return self._tick_brain(k, food)
 
     def _tick_brain(self, k: int, food: bool) -> tuple[float, float, np.ndarray]:
-        # the compiled tick is busbice's single tick; a longer period takes the engine's
-        # multi-tick step (a network with busbice cells only always has one step); a clamp
-        # binding's electrodes make busbice_plan None, so its tick takes the engine's step
+        # the compiled tick is the "fused" period loop's single tick, where the model offers
+        # it (Simulation.period_loop asks the model, as the embedded loop does); a longer
+        # period, a clamp binding's electrodes or a model without it take the engine's step;
         # a registered motor law's start is composed (body.motor_compose): the executor's own
-        plan = (self.sim.busbice_plan() if self.compiled and self.steps_per_scan == 1
-                and self.executor.kind != KIND_LAW else None)
+        plan = self.sim.fused_plan() if self._fused() and self.executor.kind != KIND_LAW else None
         if plan is None:
             fire = self._fire[k]
             res = self.sim.step(fire, n_ticks=self.steps_per_scan)
@@ -286,6 +286,11 @@ class BrainCore:
             self.sim.raise_overflow(overflow)
         self.sim.tick += 1
         return float(motor[0, 0, 0]), float(motor[0, 0, 1]), fired[0, 0].copy()
+
+    def _fused(self) -> bool:
+        """Whether a scan's tick runs compiled (busbice_tick_one): the simulation's model
+        offers the ``"fused"`` period loop for one tick per scan."""
+        return self.compiled and self.sim.period_loop(self.steps_per_scan) == "fused"
 
     def activity(self, out: TickOutcome) -> np.ndarray:
         """(3, n_cells) float32 rows ACTIVITY_ROWS for the tick just done."""
