@@ -156,7 +156,7 @@ def _first_fault(overflow, n_rows):
     return -1
 
 
-@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+@njit(cache=True, nogil=True, boundscheck=False)
 def _load_rows(accT, lo, own, room):
     """own[k, i] = accT[i, lo + k]: the slice's state, robot-major. own: (b, N), of any
     integer dtype (a narrower one cuts). Returns whether every value v has |v| <= room.
@@ -181,7 +181,7 @@ def _odd_lines(n, per_line):
     return per_line * (lines + 1 - lines % 2)
 
 
-@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+@njit(cache=True, nogil=True, boundscheck=False)
 def _store_rows(own, accT, lo):
     """accT[i, lo + k] = own[k, i]: the inverse of :func:`_load_rows` (the same tiles)."""
     n_cells = accT.shape[0]
@@ -192,7 +192,7 @@ def _store_rows(own, accT, lo):
                 accT[i, lo + k] = own[k, i]
 
 
-@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+@njit(cache=True, nogil=True, boundscheck=False)
 def _gather(own, lanes, lo, n_act, work):
     """work[i, q] = own[lanes[q] - lo, i] for the n_act ticking brains."""
     n_cells = own.shape[1]
@@ -202,7 +202,7 @@ def _gather(own, lanes, lo, n_act, work):
             work[i, q] = own[k, i]
 
 
-@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+@njit(cache=True, nogil=True, boundscheck=False)
 def _lanes_fit(work, n_act, room):
     """Whether every value v of lanes 0..n_act-1 of work (N, >= n_act) has |v| <= room. The
     running bounds in work's own dtype, each row's lanes contiguous: SIMD min/max (kept in
@@ -218,7 +218,7 @@ def _lanes_fit(work, n_act, room):
     return -room <= lo_v and hi_v <= room
 
 
-@njit(cache=True, nogil=True, boundscheck=False, inline="always")
+@njit(cache=True, nogil=True, boundscheck=False)
 def _scatter(work, lanes, lo, n_act, own):
     """own[lanes[q] - lo, i] = work[i, q]: the inverse of :func:`_gather`."""
     n_cells = own.shape[1]
@@ -332,7 +332,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     has_narrow = narrow_at[0] != 0
     room16 = max(np.int64(32767) - (np.int64(np.iinfo(accT.dtype).max) - np.int64(headroom)), np.int64(-1))
     own16 = np.empty((b if has_narrow else 0, n_cells), np.int16)
-    work16_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 32) if has_narrow else 0, np.int16)
+    work16_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 32), np.int16)
     layout = _IN_ACC
     # a slice under LANES_MIN_SLICE robots has no lane kernel (Periods passes NO_CALL for it)
     has_lane_kernel = calls[3] != NO_CALL
@@ -403,16 +403,13 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             # kernel compiles once per width.
             in_place = layout == _IN_ACC and n_act >= IN_PLACE_MIN_FRACTION * b
             narrow = False
+            # the int64 call's arguments: the slice in place (below: or the gathered block)
+            state, lane_active, lane_ptr, lane_motor = accT[:, lo:lo + b], mask[:, :b], inst_ptr[:b + 1], motor[:, :b]
             if in_place:
                 for k in range(b):
                     mask[0, k] = tk[k]
                 n_lanes = b
                 n = chosen_sets_csr(fire_ptr, fire_cells, fire_choice, inst_ptr[:b + 1], inst_cell)
-                call_none_at(calls[3],
-                         (0, n_lane_blocks(n_lanes), accT[:, lo:lo + b], e, threshold, can_fire, in_ptr, in_pre,
-                         in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells,
-                         mask[:, :b], z1, e, inst_ptr[:b + 1], inst_cell[:n], z1, e, ev, e, ev, headroom, e, e3,
-                         e3b, motor[:, :n_lanes], overflow))
             else:
                 if layout == _IN_ACC:
                     layout = _OWN
@@ -426,32 +423,38 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 n = chosen_sets_csr(fire_ptr, fire_cells, choice[:n_act], g_ptr[:n_act + 1], inst_cell)
                 for q in range(n_act + 1, n_lanes + 1):
                     g_ptr[q] = g_ptr[n_act]
+                lane_active, lane_ptr, lane_motor = g_active[:, :n_lanes], g_ptr[:n_lanes + 1], g_motor[:, :n_lanes]
+                stride16 = _odd_lines(n_lanes, 32)
+                work16 = work16_flat[:n_cells * stride16].reshape((n_cells, stride16))
                 if layout == _OWN_NARROW:
-                    stride = _odd_lines(n_lanes, 32)
-                    work16 = work16_flat[:n_cells * stride].reshape((n_cells, stride))
                     _gather(own16, lanes, lo, n_act, work16)
                     narrow = _lanes_fit(work16, n_act, room16)
                     if not narrow:  # a value past room16: the int64 layout from here on
                         _store_rows(own16, accT, lo)
                         _load_rows(accT, lo, own, 0)
                         layout = _OWN
-                if narrow:
-                    call_none_at(narrow_call,
-                             (0, n_lane_blocks(n_lanes), work16[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre,
-                             in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
-                             reset_cells, g_active[:, :n_lanes], z1, e, g_ptr[:n_lanes + 1], inst_cell[:n], z1, e,
-                             ev16, e, ev16, headroom, e, e3_16, e3b, g_motor[:, :n_lanes], overflow))
-                    _scatter(work16, lanes, lo, n_act, own16)
-                else:
+                if not narrow:
                     stride = _odd_lines(n_lanes, 8)
                     work = work_flat[:n_cells * stride].reshape((n_cells, stride))
                     _gather(own, lanes, lo, n_act, work)
-                    call_none_at(calls[3],
-                             (0, n_lane_blocks(n_lanes), work[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre,
-                             in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
-                             reset_cells, g_active[:, :n_lanes], z1, e, g_ptr[:n_lanes + 1], inst_cell[:n], z1, e,
-                             ev, e, ev, headroom, e, e3, e3b, g_motor[:, :n_lanes], overflow))
-                    _scatter(work, lanes, lo, n_act, own)
+                    state = work[:, :n_lanes]
+            # one call site per state width (a call site of ~35 arguments is costly to
+            # compile: see issue 10), with arguments of the same types on every path
+            if narrow:
+                call_none_at(narrow_call,
+                         (0, n_lane_blocks(n_lanes), work16[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre,
+                         in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
+                         reset_cells, lane_active, z1, e, lane_ptr, inst_cell[:n], z1, e, ev16, e, ev16, headroom,
+                         e, e3_16, e3b, lane_motor, overflow))
+                _scatter(work16, lanes, lo, n_act, own16)
+            else:
+                call_none_at(calls[3],
+                         (0, n_lane_blocks(n_lanes), state, e, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
+                         out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells, lane_active,
+                         z1, e, lane_ptr, inst_cell[:n], z1, e, ev, e, ev, headroom, e, e3, e3b, lane_motor,
+                         overflow))
+                if not in_place:
+                    _scatter(state, lanes, lo, n_act, own)
             f = _first_fault(overflow, n_lane_blocks(n_lanes))
             if f >= 0:
                 fault[0], fault[1] = p, overflow[f, 1]
