@@ -352,8 +352,8 @@ def _pull(builder, start, fmask_a, mty, pre_a, w_a, lo, hi):
     rows a pull reads (64 B per in-edge, not 128 B in int16) then stay in L1 (397 cells:
     25 KiB, not 50 KiB), and the widening costs less than the L2 traffic did.
 
-    Summed in int8 (start of that type, w_a int8), the row is used as loaded: no widening
-    at all (see _lanes_update on when int8 sums are exact)."""
+    Summed in int8 (start of that type), the row is used as loaded and each weight cut to
+    its low byte: no widening at all (see _lanes_update on when int8 sums are exact)."""
     vty = start.type
     slot = cgutils.alloca_once(builder, vty)  # promoted to registers by LLVM
     builder.store(start, slot)
@@ -361,6 +361,8 @@ def _pull(builder, start, fmask_a, mty, pre_a, w_a, lo, hi):
         k = builder.add(lo, loop.index)
         j = builder.load(builder.gep(pre_a.data, [k]))
         w = builder.load(builder.gep(w_a.data, [k]))
+        if w.type.width > vty.element.width:  # int8 sums: the weight's low byte (it fits)
+            w = builder.trunc(w, vty.element)
         m = _vload(builder, _row_ptr(builder, fmask_a, j, mty))
         if mty != vty:
             m = builder.sext(m, vty)
@@ -414,18 +416,18 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
 
 
 @intrinsic
-def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, in_w8, narrow, lo, split, hi, i, synchronous):
+def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, narrow, lo, split, hi, i, synchronous):
     """a[i] in the active lanes: fired lanes keep the input from later cells (in-edges
     split..hi; all in-edges when synchronous), the others add every fired in-edge and the
     electrode input stim[i]. Sums in in_w's dtype, widened to a's. active: (LANE_BLOCK,)
     of stim's dtype, all-ones in the active lanes, zero in the others.
 
     Where narrow[i] (the |in-weights| of cell i add up to at most 127), the sums run in
-    int8 over in_w8 (the same weights as int8) and are widened once per cell: no partial
+    int8 (each weight cut to its low byte) and are widened once per cell: no partial
     sum can leave int8, so the result is the same, and the pull then ANDs and adds the
     fired-lane rows as loaded, where widening them per in-edge (four sign-extending
     loads, on two shuffle pipes) was the pull's bottleneck."""
-    sig = types.void(a, fired, fmask, stim, active, in_pre, in_w, in_w8, narrow, lo, split, hi, i, synchronous)
+    sig = types.void(a, fired, fmask, stim, active, in_pre, in_w, narrow, lo, split, hi, i, synchronous)
 
     def codegen(context, builder, sig, args):
         a_a = context.make_array(sig.args[0])(context, builder, args[0])
@@ -433,9 +435,8 @@ def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, in_w8,
         s_a = context.make_array(sig.args[3])(context, builder, args[3])
         pre_a = context.make_array(sig.args[5])(context, builder, args[5])
         w_a = context.make_array(sig.args[6])(context, builder, args[6])
-        w8_a = context.make_array(sig.args[7])(context, builder, args[7])
-        n_a = context.make_array(sig.args[8])(context, builder, args[8])
-        lo, split, hi, i, sync = args[9:14]
+        n_a = context.make_array(sig.args[7])(context, builder, args[7])
+        lo, split, hi, i, sync = args[8:13]
         sv = _lanes(context, sig.args[0].dtype)
         pv = _lanes(context, sig.args[3].dtype)
         mty = _lanes(context, sig.args[2].dtype)
@@ -444,8 +445,8 @@ def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, in_w8,
         is_narrow = builder.icmp_unsigned("!=", flag, ir.Constant(flag.type, 0))
         with builder.if_else(is_narrow, likely=True) as (then, otherwise):
             with then:
-                late8 = _pull(builder, _zeros(mty), m_a, mty, pre_a, w8_a, split, hi)
-                total8 = _pull(builder, late8, m_a, mty, pre_a, w8_a, lo, split)
+                late8 = _pull(builder, _zeros(mty), m_a, mty, pre_a, w_a, split, hi)
+                total8 = _pull(builder, late8, m_a, mty, pre_a, w_a, lo, split)
                 builder.store(builder.sext(late8, pv), late_slot)
                 builder.store(builder.sext(total8, pv), total_slot)
             with otherwise:
@@ -721,16 +722,17 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
     stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
     totals = np.empty((2, LANE_BLOCK), dtype=np.int64)
     union = np.empty(n_cells + 1, dtype=np.int64)  # see _join
-    # cells whose pull may sum in int8 (see _lanes_update), and the weights as int8 (those
-    # of the other cells wrap, unread)
+    # cells whose pull may sum in int8 (see _lanes_update). This runs once per call, and
+    # the closed loop calls once per period per thread: each cell's sum is a loop over a
+    # view from 0, which LLVM vectorises (a loop over in_ptr's range wrapped every index,
+    # and an int8 copy of the weights with it cost ~6 us a call)
     narrow = np.empty(n_cells, dtype=np.bool_)
-    in_w8 = np.empty(in_w.shape[0], dtype=np.int8)
     for i in range(n_cells):
+        seg = in_w[in_ptr[i]:in_ptr[i + 1]]
         widest = 0
-        for k in range(in_ptr[i], in_ptr[i + 1]):
-            w = in_w[k]
-            widest += w if w >= 0 else -w
-            in_w8[k] = w
+        for k in range(seg.shape[0]):
+            w = np.int64(seg[k])
+            widest += max(w, -w)
         narrow[i] = widest <= 127
     # One tick runs on the state in place (rows of the view are strided); several ticks run
     # on a contiguous copy of the block, which stays in cache from tick to tick (the
@@ -747,7 +749,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active,
                          shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
                          clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired,
-                         electrode, stim, totals, union, fmask, order, in_w8, narrow)
+                         electrode, stim, totals, union, fmask, order, narrow)
         else:
             # the block's state columns; padding lanes (of a last, partial block) stay
             # inactive and zero
@@ -762,7 +764,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr,
                          shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                          clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode,
-                         stim, totals, union, fmask, order, in_w8, narrow)
+                         stim, totals, union, fmask, order, narrow)
             for i in range(n_cells):
                 for l in range(n_lanes):
                     accT[i, cols[l]] = padded[i, l]
@@ -823,7 +825,7 @@ def _join_lanes(typingctx, bits, cells, n, inst_ptr, inst_cell, q0, n_lanes, act
 def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                  out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
                  inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
-                 rec_fired, motor, overflow, fired, electrode, stim, totals, union, fmask, order, in_w8, narrow):
+                 rec_fired, motor, overflow, fired, electrode, stim, totals, union, fmask, order, narrow):
     """Every tick of one block: ``a`` (N, LANE_BLOCK) is its state (a view of the batch's
     or a padded copy); lanes n_lanes.. are padding."""
     n_cells = a.shape[0]
@@ -881,7 +883,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
         # 3. every cell pulls from its fired in-edges and updates
         for r in range(n_cells):
             i = order[r]
-            _lanes_update(a, fired, fmask, stim, on_lanes, in_pre, in_w, in_w8, narrow, in_ptr[i], in_split[i],
+            _lanes_update(a, fired, fmask, stim, on_lanes, in_pre, in_w, narrow, in_ptr[i], in_split[i],
                           in_ptr[i + 1], i, synchronous)
         for u in range(n_union):
             s = union[u]
