@@ -37,7 +37,7 @@ from worminator.models.busbice import (
     run_busbice_serial,
     sums_fit_int16,
 )
-from worminator.models.lif import LIFModel, run_lif
+from worminator.models.lif import run_lif
 from worminator.models.lif_lanes import run_lif_lanes
 from worminator.models.lif_period import kernel_args as lif_kernel_args
 
@@ -505,7 +505,8 @@ class Simulation:
         if self._fused_busbice and not per_instance:
             if not clamps or all(on.size == n_ticks for on, _ in clamps):
                 return "busbice"
-        if self._allow_fused and isinstance(self.network.single_model, LIFModel) and not inject and not clamps:
+        model = self.network.single_model
+        if self._allow_fused and model is not None and model.step_kernels == "lif" and not inject and not clamps:
             return "lif"
         if self._fused_kernel is not None and not per_instance:
             return "composed"

@@ -92,6 +92,11 @@ class NeuronModel(ABC):
     #: resets it each tick (busbice: its muscles never fire, they accumulate); False: the
     #: readout counts the listed cells' firing (or a non-spiking model's ModelSpec.readout)
     readout_state: ClassVar[bool] = False
+    #: which hand-written step() kernels :class:`~worminator.engine.simulation.Simulation`
+    #: runs a network of this model alone with (when no electrode injects or clamps):
+    #: ``"lif"`` (:func:`worminator.models.lif.run_lif` / ``run_lif_lanes``), or None: its
+    #: :meth:`fused_kernel` or the general path. A subclass that changes the step says None.
+    step_kernels: ClassVar[str | None] = None
 
     @abstractmethod
     def params(self, cells: tuple[str, ...], overrides: dict[str, Any] | None = None) -> dict[str, np.ndarray]:

@@ -55,6 +55,7 @@ class LIFModel(NeuronModel):
     primary_dtype: ClassVar[Any] = np.float64
     #: nA per unit weight from a graded cell at full activation (1 mV of v_inf at 10 MOhm)
     graded_input_scale: ClassVar[float | None] = 0.1
+    step_kernels: ClassVar[str | None] = "lif"  # Simulation.step runs run_lif / run_lif_lanes
 
     def params(self, cells, overrides=None):
         overrides = dict(overrides or {})
