@@ -228,6 +228,40 @@ def _scatter(work, lanes, lo, n_act, own):
             own[k, i] = work[i, q]
 
 
+@njit(cache=True, nogil=True, boundscheck=False)
+def tick_narrow(brain, narrow_at, own16, work16_flat, lanes, lo, n_act, n_lanes, n, room16, g_active, g_ptr, g_motor,
+                inst_cell, overflow, fit):
+    """Tick the n_act gathered brains of a slice in run_periods' narrow layout: gather their
+    rows of own16 (b, N) int16 into a work block of n_lanes lanes (from work16_flat), and,
+    if every gathered value v has |v| <= room16 (``fit[0]`` says), tick the block with the
+    int16 lane kernel at ``(narrow_at[0], narrow_at[1])`` and scatter it back into own16;
+    else leave own16 as it was (run_periods goes back to int64). g_active, g_ptr (their
+    electrode sets: n entries of inst_cell), g_motor, overflow: as run_periods passes the
+    int64 lane kernel. A kernel of its own, called by address (issue 10): the int16 call
+    site and the int16 gather/fit/scatter compile only for a slice with a lane kernel,
+    not into every first run's period loop."""
+    (_, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells,
+     right_cells, reset_cells, headroom, _) = brain
+    n_cells = own16.shape[1]
+    stride16 = _odd_lines(n_lanes, 32)
+    work16 = work16_flat[:n_cells * stride16].reshape((n_cells, stride16))
+    _gather(own16, lanes, lo, n_act, work16)
+    fit[0] = _lanes_fit(work16, n_act, room16)
+    if not fit[0]:
+        return
+    z1 = np.zeros(2, np.int64)
+    e = np.zeros(0, np.int64)
+    ev16 = np.zeros(0, np.int16)
+    e3_16 = np.zeros((0, 0, 0), np.int16)
+    e3b = np.zeros((0, 0, 0), np.bool_)
+    call_none_at((narrow_at[0], narrow_at[1]),
+                 (0, n_lane_blocks(n_lanes), work16[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre, in_w,
+                  in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells,
+                  g_active[:, :n_lanes], z1, e, g_ptr[:n_lanes + 1], inst_cell[:n], z1, e, ev16, e, ev16, headroom,
+                  e, e3_16, e3b, g_motor[:, :n_lanes], overflow))
+    _scatter(work16, lanes, lo, n_act, own16)
+
+
 #: the layouts of a slice's brain state during a run_periods call (see there)
 _IN_ACC, _OWN, _OWN_NARROW = 0, 1, 2
 
@@ -254,9 +288,10 @@ def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_si
         np.zeros(b, np.int64),  # 14 right
         np.zeros((1, b), np.bool_),  # 15 ticked, as the lane kernel's active mask
         # 16 the (address, tag) of the lane kernel on int16 state (run_periods' narrow
-        # layout), or NO_CALL: set by Periods at each call, beside ``calls`` (whose four
-        # entries the runner's compile of the period loop in a child process also types)
-        np.zeros(2, np.int64),
+        # layout) and of :func:`tick_narrow`, or NO_CALL twice: set by Periods at each call,
+        # beside ``calls`` (whose four entries the runner's compile of the period loop in a
+        # child process also types)
+        np.zeros(4, np.int64),
     )
 
 
@@ -287,7 +322,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
      right_cells, reset_cells, headroom, weight) = brain
     (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr, mask,
      narrow_at) = scratch
-    narrow_call = (narrow_at[0], narrow_at[1])
+    tick16 = (narrow_at[2], narrow_at[3])
     fire_choice, touch_outcome, observed, oobs = sensed
     busy = act_state.busy
     acc = accT.T  # (B, N): the per-instance kernel's view
@@ -297,8 +332,6 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     ev = np.zeros(0, accT.dtype)
     e3 = np.zeros((0, 0, 0), accT.dtype)
     e3b = np.zeros((0, 0, 0), np.bool_)
-    ev16 = np.zeros(0, np.int16)
-    e3_16 = np.zeros((0, 0, 0), np.int16)
     # The slice's brain state lives in one of three layouts during this call (``layout``).
     # _IN_ACC: accT (N, B), cells-major: the lane kernel ticks a block of 64 consecutive
     # robots there in place, but a scattered set of ticking robots is 64 columns per cell
@@ -332,7 +365,8 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     has_narrow = narrow_at[0] != 0
     room16 = max(np.int64(32767) - (np.int64(np.iinfo(accT.dtype).max) - np.int64(headroom)), np.int64(-1))
     own16 = np.empty((b if has_narrow else 0, n_cells), np.int16)
-    work16_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 32), np.int16)
+    work16_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 32) if has_narrow else 0, np.int16)
+    fit = np.zeros(1, np.bool_)
     layout = _IN_ACC
     # a slice under LANES_MIN_SLICE robots has no lane kernel (Periods passes NO_CALL for it)
     has_lane_kernel = calls[3] != NO_CALL
@@ -424,11 +458,11 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 for q in range(n_act + 1, n_lanes + 1):
                     g_ptr[q] = g_ptr[n_act]
                 lane_active, lane_ptr, lane_motor = g_active[:, :n_lanes], g_ptr[:n_lanes + 1], g_motor[:, :n_lanes]
-                stride16 = _odd_lines(n_lanes, 32)
-                work16 = work16_flat[:n_cells * stride16].reshape((n_cells, stride16))
                 if layout == _OWN_NARROW:
-                    _gather(own16, lanes, lo, n_act, work16)
-                    narrow = _lanes_fit(work16, n_act, room16)
+                    # gathers, and ticks if the gathered values fit (tick_narrow's fit)
+                    call_none_at(tick16, (brain, narrow_at, own16, work16_flat, lanes, lo, n_act, n_lanes, n, room16,
+                                          g_active, g_ptr, g_motor, inst_cell, overflow, fit))
+                    narrow = fit[0]
                     if not narrow:  # a value past room16: the int64 layout from here on
                         _store_rows(own16, accT, lo)
                         _load_rows(accT, lo, own, 0)
@@ -438,16 +472,10 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                     work = work_flat[:n_cells * stride].reshape((n_cells, stride))
                     _gather(own, lanes, lo, n_act, work)
                     state = work[:, :n_lanes]
-            # one call site per state width (a call site of ~35 arguments is costly to
-            # compile: see issue 10), with arguments of the same types on every path
-            if narrow:
-                call_none_at(narrow_call,
-                         (0, n_lane_blocks(n_lanes), work16[:, :n_lanes], e, threshold, can_fire, in_ptr, in_pre,
-                         in_w, in_split, out_ptr, out_post, out_w, synchronous, left_cells, right_cells,
-                         reset_cells, lane_active, z1, e, lane_ptr, inst_cell[:n], z1, e, ev16, e, ev16, headroom,
-                         e, e3_16, e3b, lane_motor, overflow))
-                _scatter(work16, lanes, lo, n_act, own16)
-            else:
+            # one int64 call site (a call site of ~35 arguments is costly to compile: see
+            # issue 10), with arguments of the same types on every path; the int16 one is
+            # tick_narrow's (done above when ``narrow``)
+            if not narrow:
                 call_none_at(calls[3],
                          (0, n_lane_blocks(n_lanes), state, e, threshold, can_fire, in_ptr, in_pre, in_w, in_split,
                          out_ptr, out_post, out_w, synchronous, left_cells, right_cells, reset_cells, lane_active,
@@ -515,9 +543,21 @@ class Periods:
         """(sense, act, per-instance brain, lane brain) addresses for these arguments, and
         the narrow lane brain's (run_periods reads it from scratch[16])."""
         callees = self.callees(physics_dt, brain, sense_state, act_state, scratch)
-        callees.append(self.narrow_callee(brain, scratch))
+        narrow = self.narrow_callee(brain, scratch)
         found = tuple(NO_CALL if k is None else address_of(k, a) for k, a in callees)
-        return found[:4], found[4]
+        lane16 = NO_CALL if narrow[0] is None else address_of(*narrow)
+        tick16 = NO_CALL if narrow[0] is None else address_of(tick_narrow, self.tick_narrow_args(brain, scratch))
+        return found, lane16 + tick16
+
+    @staticmethod
+    def tick_narrow_args(brain, scratch) -> tuple:
+        """The types run_periods passes :func:`tick_narrow` (its own arrays as types)."""
+        narrow_at, lanes, inst_cell, overflow = (scratch[i] for i in (16, 6, 9, 12))
+        i64 = types.int64
+        own16, g_motor = types.Array(types.int16, 2, "C"), types.Array(types.int64, 3, "C")
+        return (brain, narrow_at, own16, types.Array(types.int16, 1, "C"), lanes, i64, i64, i64, i64, i64,
+                types.Array(types.bool_, 2, "C"), types.Array(types.int64, 1, "C"), g_motor, inst_cell, overflow,
+                types.Array(types.bool_, 1, "C"))
 
     @staticmethod
     def narrow_callee(brain, scratch) -> tuple:
