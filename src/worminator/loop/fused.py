@@ -266,6 +266,18 @@ def tick_narrow(brain, narrow_at, own16, work16_flat, lanes, lo, n_act, n_lanes,
 _IN_ACC, _OWN, _OWN_NARROW = 0, 1, 2
 
 
+@njit(cache=True, nogil=True, boundscheck=False)
+def narrow_rows(to_narrow, accT, lo, own16, room16, fit):
+    """The int16 layout's moves, called by address from run_periods so that a slice without
+    the int16 path (a first run's small slices) never compiles the int16 copies: to_narrow:
+    ``fit[0]`` = :func:`_load_rows` (accT -> own16, whether every value fits room16); else
+    :func:`_store_rows` (own16 -> accT)."""
+    if to_narrow:
+        fit[0] = _load_rows(accT, lo, own16, room16)
+    else:
+        _store_rows(own16, accT, lo)
+
+
 def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
     """One thread's work arrays for :func:`run_periods` over a slice of n_slice robots."""
     b, B = n_slice, n_robots_total
@@ -288,10 +300,11 @@ def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_si
         np.zeros(b, np.int64),  # 14 right
         np.zeros((1, b), np.bool_),  # 15 ticked, as the lane kernel's active mask
         # 16 the (address, tag) of the lane kernel on int16 state (run_periods' narrow
-        # layout) and of :func:`tick_narrow`, or NO_CALL twice: set by Periods at each call,
+        # layout), of :func:`tick_narrow` and of :func:`narrow_rows`, or NO_CALL three
+        # times: set by Periods at each call,
         # beside ``calls`` (whose four entries the runner's compile of the period loop in a
         # child process also types)
-        np.zeros(4, np.int64),
+        np.zeros(6, np.int64),
     )
 
 
@@ -323,6 +336,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     (buf, tk, no, lf, rf, zeros, lanes, choice, inst_ptr, inst_cell, active, motor, overflow, ml, mr, mask,
      narrow_at) = scratch
     tick16 = (narrow_at[2], narrow_at[3])
+    rows16 = (narrow_at[4], narrow_at[5])
     fire_choice, touch_outcome, observed, oobs = sensed
     busy = act_state.busy
     acc = accT.T  # (B, N): the per-instance kernel's view
@@ -377,7 +391,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             tk[k] = not busy[k]
         call_none_at(calls[0], (tk, buf) + as_args(sense_state))
         # 2. the brains of the robots that sensed
-        n_act = 0
+        n_act = np.int64(0)  # not the literal 0: callees would compile for Literal[int](0) too
         for k in range(b):
             ml[k] = 0
             mr[k] = 0
@@ -395,7 +409,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                         vi = own16[k, i]
                         small &= -room16 <= vi and vi <= room16
                 if not small:
-                    _store_rows(own16, accT, lo)
+                    call_none_at(rows16, (False, accT, lo, own16, room16, fit))
                     _load_rows(accT, lo, own, 0)
                     layout = _OWN
             for q in range(n_act):
@@ -425,7 +439,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                     if layout == _OWN:
                         _store_rows(own, accT, lo)
                     elif layout == _OWN_NARROW:
-                        _store_rows(own16, accT, lo)
+                        call_none_at(rows16, (False, accT, lo, own16, room16, fit))
                     return p
                 ml[r - lo] = motor[0, r, 0]
                 mr[r - lo] = motor[0, r, 1]
@@ -447,7 +461,10 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             else:
                 if layout == _IN_ACC:
                     layout = _OWN
-                    if has_narrow and _load_rows(accT, lo, own16, room16):
+                    fit[0] = False
+                    if has_narrow:
+                        call_none_at(rows16, (True, accT, lo, own16, room16, fit))
+                    if fit[0]:
                         layout = _OWN_NARROW
                     else:
                         _load_rows(accT, lo, own, 0)
@@ -464,7 +481,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                                           g_active, g_ptr, g_motor, inst_cell, overflow, fit))
                     narrow = fit[0]
                     if not narrow:  # a value past room16: the int64 layout from here on
-                        _store_rows(own16, accT, lo)
+                        call_none_at(rows16, (False, accT, lo, own16, room16, fit))
                         _load_rows(accT, lo, own, 0)
                         layout = _OWN
                 if not narrow:
@@ -490,7 +507,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                 if layout == _OWN:
                     _store_rows(own, accT, lo)
                 elif layout == _OWN_NARROW:
-                    _store_rows(own16, accT, lo)
+                    call_none_at(rows16, (False, accT, lo, own16, room16, fit))
                 return p
             if in_place:
                 for k in range(b):
@@ -514,7 +531,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     if layout == _OWN:
         _store_rows(own, accT, lo)
     elif layout == _OWN_NARROW:
-        _store_rows(own16, accT, lo)
+        call_none_at(rows16, (False, accT, lo, own16, room16, fit))
     return n_periods
 
 
@@ -547,7 +564,14 @@ class Periods:
         found = tuple(NO_CALL if k is None else address_of(k, a) for k, a in callees)
         lane16 = NO_CALL if narrow[0] is None else address_of(*narrow)
         tick16 = NO_CALL if narrow[0] is None else address_of(tick_narrow, self.tick_narrow_args(brain, scratch))
-        return found, lane16 + tick16
+        rows16 = NO_CALL if narrow[0] is None else address_of(narrow_rows, self.narrow_rows_args(brain))
+        return found, lane16 + tick16 + rows16
+
+    @staticmethod
+    def narrow_rows_args(brain) -> tuple:
+        """The types run_periods passes :func:`narrow_rows`."""
+        i64 = types.int64
+        return (types.boolean, brain[0], i64, types.Array(types.int16, 2, "C"), i64, types.Array(types.bool_, 1, "C"))
 
     @staticmethod
     def tick_narrow_args(brain, scratch) -> tuple:
