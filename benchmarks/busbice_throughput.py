@@ -314,6 +314,26 @@ def _captured_lane_calls():
         simulation.run_busbice_lanes, simulation.run_busbice_lanes_serial = saved
 
 
+def _captured_setup(connectome, dtype, n_instances, seed):
+    """(sim, rng, (touch, food)): the benchmark's Simulation of ``dtype`` busbice and its
+    electrode sets, for :func:`_captured_call`."""
+    from worminator.engine import Simulation, compile_network
+    from worminator.models import busbice
+
+    net = compile_network(connectome, busbice.BusbiceModel(dtype=dtype))
+    return Simulation(net, n_instances), np.random.default_rng(seed), _sets(net)
+
+
+def _captured_call(sim, rng, sets, n_ticks, p_touch):
+    """The lane kernel's arguments (acc, *args) for sim's next n_ticks ticks under random
+    touch/food electrode sets, as Simulation.run passes them: captured, not run."""
+    touch, food = sets
+    choices = random_choices(rng, n_ticks, sim.n_instances, p_touch)
+    with _captured_lane_calls() as calls:
+        sim.run(n_ticks, schedule_from_choices(choices, touch, food, sim.tick), record=False)
+    return calls[0]
+
+
 SHORT_TICKS = 20  # ticks per call of the fastest-per-block figure (see lane_kernel_ab)
 
 
@@ -321,17 +341,10 @@ def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p
     """Baseline's and this tree's run_busbice_lanes_serial on the same inputs (the arguments
     Simulation.run passes for one benchmark call), alternating, thread CPU seconds; and
     whether the final state and motor readout are identical."""
-    from worminator.engine import Simulation, compile_network
     from worminator.models import busbice
 
-    net = compile_network(connectome, busbice.BusbiceModel(dtype=dtype))
-    touch, food = _sets(net)
-    rng = np.random.default_rng(seed)
-    sim = Simulation(net, n_instances)
-    with _captured_lane_calls() as calls:
-        sim.run(n_ticks, schedule_from_choices(random_choices(rng, n_ticks, n_instances, p_touch), touch, food),
-                record=False)
-    acc0, *args = calls[0]
+    sim, rng, sets = _captured_setup(connectome, dtype, n_instances, seed)
+    acc0, *args = _captured_call(sim, rng, sets, n_ticks, p_touch)
     motor, overflow = args[-2], args[-1]
     sides = {"baseline": (baseline, ThreadCpuTimer(), set()), "tree": (busbice, ThreadCpuTimer(), set())}
     for rep in range(repeats + 1):  # the first round compiles (or loads) each side
@@ -348,10 +361,7 @@ def lane_kernel_ab(connectome, dtype, baseline, n_instances, n_ticks, repeats, p
     # of SHORT_TICKS ticks (~0.5 ms a block): at 200 ticks (~5 ms) nearly every call is
     # preempted at load 15, and the fastest says nothing.
     short = min(n_ticks, SHORT_TICKS)
-    with _captured_lane_calls() as calls:
-        sim.run(short, schedule_from_choices(random_choices(rng, short, n_instances, p_touch), touch, food, sim.tick),
-                record=False)
-    acc0, *args = calls[0]
+    acc0, *args = _captured_call(sim, rng, sets, short, p_touch)
     overflow = args[-1]
     n_blocks = int(busbice.n_lane_blocks(busbice.n_lane_instances(acc0, args[0])))
     fastest = {side: np.full(n_blocks, np.inf) for side in sides}
@@ -522,17 +532,8 @@ def phase_split(connectome, dtype, revs, n_instances, n_ticks, repeats, p_touch,
     cycles per instance-tick and each phase's share; and whether all results agree."""
     import numba as nb
 
-    from worminator.engine import Simulation, compile_network
-    from worminator.models import busbice
-
-    net = compile_network(connectome, busbice.BusbiceModel(dtype=dtype))
-    touch, food = _sets(net)
-    rng = np.random.default_rng(seed)
-    sim = Simulation(net, n_instances)
-    with _captured_lane_calls() as calls:
-        sim.run(n_ticks, schedule_from_choices(random_choices(rng, n_ticks, n_instances, p_touch), touch, food),
-                record=False)
-    acc0, *args = calls[0]
+    sim, rng, sets = _captured_setup(connectome, dtype, n_instances, seed)
+    acc0, *args = _captured_call(sim, rng, sets, n_ticks, p_touch)
     motor = args[-2]
     modules = {rev: load_phase_kernel(rev) for rev in revs}
     threads = nb.get_num_threads()
