@@ -278,6 +278,17 @@ def narrow_rows(to_narrow, accT, lo, own16, room16, fit):
         _store_rows(own16, accT, lo)
 
 
+@njit(cache=True, nogil=True, boundscheck=False)
+def _put_back(layout, own, own16, accT, lo, rows16, room16, fit):
+    """The slice's state back into accT (N, B) from where run_periods keeps it (``layout``):
+    own (int64, robot-major) directly, own16 through :func:`narrow_rows` by address (rows16);
+    at the end of a call and at a fault."""
+    if layout == _OWN:
+        _store_rows(own, accT, lo)
+    elif layout == _OWN_NARROW:
+        call_none_at(rows16, (False, accT, lo, own16, room16, fit))
+
+
 def make_scratch(n_robots_total: int, n_slice: int, max_set: int, beam_buffer_size: int) -> tuple:
     """One thread's work arrays for :func:`run_periods` over a slice of n_slice robots."""
     b, B = n_slice, n_robots_total
@@ -381,7 +392,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
     own16 = np.empty((b if has_narrow else 0, n_cells), np.int16)
     work16_flat = np.zeros(n_cells * _odd_lines(n_pad_max, 32) if has_narrow else 0, np.int16)
     fit = np.zeros(1, np.bool_)
-    layout = _IN_ACC
+    layout = np.int64(_IN_ACC)  # not a literal: callees would compile for Literal[int](0) too
     # a slice under LANES_MIN_SLICE robots has no lane kernel (Periods passes NO_CALL for it)
     has_lane_kernel = calls[3] != NO_CALL
     fault[0] = -1
@@ -436,10 +447,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
                         own16[k, i] = accT[i, r]
                 if overflow[r, 0] >= 0:
                     fault[0], fault[1], fault[2] = p, overflow[r, 1], r
-                    if layout == _OWN:
-                        _store_rows(own, accT, lo)
-                    elif layout == _OWN_NARROW:
-                        call_none_at(rows16, (False, accT, lo, own16, room16, fit))
+                    _put_back(layout, own, own16, accT, lo, rows16, room16, fit)
                     return p
                 ml[r - lo] = motor[0, r, 0]
                 mr[r - lo] = motor[0, r, 1]
@@ -504,10 +512,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             if f >= 0:
                 fault[0], fault[1] = p, overflow[f, 1]
                 fault[2] = lo + overflow[f, 2] if in_place else lanes[overflow[f, 2]]
-                if layout == _OWN:
-                    _store_rows(own, accT, lo)
-                elif layout == _OWN_NARROW:
-                    call_none_at(rows16, (False, accT, lo, own16, room16, fit))
+                _put_back(layout, own, own16, accT, lo, rows16, room16, fit)
                 return p
             if in_place:
                 for k in range(b):
@@ -528,10 +533,7 @@ def run_periods(n_periods, t0, lo, substeps, physics_dt, brain, sense_state, act
             call_none_at(calls[1], (zeros, zeros, no, no, True, physics_dt) + as_args(act_state))
         # 4. the trajectory row
         write_row(out, t0 + p, lo, tk, touch, touch_outcome, act_state, observed, oobs, ml, mr)
-    if layout == _OWN:
-        _store_rows(own, accT, lo)
-    elif layout == _OWN_NARROW:
-        call_none_at(rows16, (False, accT, lo, own16, room16, fit))
+    _put_back(layout, own, own16, accT, lo, rows16, room16, fit)
     return n_periods
 
 
