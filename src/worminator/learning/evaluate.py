@@ -167,9 +167,7 @@ def rollout(task: Task, connectome: Connectome, weights: np.ndarray, starts: tup
     are the same."""
     C, S = weights.shape[0], len(starts)
     # rows grouped by food position (one World each); within a group, candidate-major
-    groups: dict[tuple | None, list[int]] = {}
-    for s, st in enumerate(starts):
-        groups.setdefault(None if st.food_m is None else tuple(st.food_m), []).append(s)
+    groups = _food_groups(starts)
     # the robots run in independent chunks or slices, on threads with no per-tick barrier
     # between them (numba's per-tick threads were 2.5x slower than one thread on a loaded machine)
     compiled_arg = compiled
@@ -328,14 +326,21 @@ def _keep_setup(task: Task, connectome: Connectome, starts: tuple, C: int, compi
         del _SETUPS[:-SETUPS_KEPT]
 
 
+def _food_groups(starts: tuple) -> dict[tuple | None, list[int]]:
+    """The starts' indices by food position (None: no food), in order of first appearance:
+    a rollout's Worlds, one per position, in this order."""
+    groups: dict[tuple | None, list[int]] = {}
+    for s, st in enumerate(starts):
+        groups.setdefault(None if st.food_m is None else tuple(st.food_m), []).append(s)
+    return groups
+
+
 def _build_setup(task: Task, connectome: Connectome, starts: tuple, C: int, compiled: bool | None,
                  threads: int | None) -> _Setup:
     """The Worlds, rows and brain network of a rollout of C candidates from ``starts``
     (see :func:`rollout`); ConfigError naming the task where its body or a start is wrong."""
     S = len(starts)
-    groups: dict[tuple | None, list[int]] = {}
-    for s, st in enumerate(starts):
-        groups.setdefault(None if st.food_m is None else tuple(st.food_m), []).append(s)
+    groups = _food_groups(starts)
     # the body's components loaded once (each World would parse their files again)
     try:
         body = {"robot": load_robot(task.robot), "scanner": load_scanner(task.scanner),
