@@ -415,102 +415,124 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
     return sig, codegen
 
 
-@intrinsic
-def _lanes_update(typingctx, a, fired, fmask, stim, active, in_pre, in_w, narrow, lo, split, hi, i, synchronous):
-    """a[i] in the active lanes: fired lanes keep the input from later cells (in-edges
-    split..hi; all in-edges when synchronous), the others add every fired in-edge and the
-    electrode input stim[i]. Sums in in_w's dtype, widened to a's. active: (LANE_BLOCK,)
-    of stim's dtype, all-ones in the active lanes, zero in the others.
+_PIECE_BITS = 256  # one AVX2 register: the update and push work on the state in pieces this wide
 
-    Where narrow[i] (the |in-weights| of cell i add up to at most 127), the sums run in
-    int8 (each weight cut to its low byte) and are widened once per cell: no partial
-    sum can leave int8, so the result is the same, and the pull then ANDs and adds the
-    fired-lane rows as loaded, where widening them per in-edge (four sign-extending
-    loads, on two shuffle pipes) was the pull's bottleneck."""
-    sig = types.void(a, fired, fmask, stim, active, in_pre, in_w, narrow, lo, split, hi, i, synchronous)
+
+def _pieces(sv):
+    """(lanes per piece, pieces per row) of the state row type ``sv``."""
+    per = max(1, _PIECE_BITS // sv.element.width)
+    return per, LANE_BLOCK // per
+
+
+def _narrow_piece(builder, base, p, per, to):
+    """Lanes p*per..(p+1)*per-1 of the narrow row at ``base`` (a pointer to a LANE_BLOCK
+    vector), sign-extended to ``to`` elements: one sign-extending load (vpmovsx with a
+    memory operand), where widening a whole row held in registers costs a shuffle per
+    half-register on top."""
+    el = base.type.pointee.element
+    pty = ir.VectorType(el, per).as_pointer()
+    ptr = builder.bitcast(builder.gep(builder.bitcast(base, el.as_pointer()), [ir.Constant(_I64, p * per)]), pty)
+    v = _vload(builder, ptr)
+    return builder.sext(v, ir.VectorType(to, per)) if to.width > el.width else v
+
+
+def _state_piece_ptr(builder, row, p, per):
+    el = row.type.pointee.element
+    ptr = builder.gep(builder.bitcast(row, el.as_pointer()), [ir.Constant(_I64, p * per)])
+    return builder.bitcast(ptr, ir.VectorType(el, per).as_pointer())
+
+
+@intrinsic
+def _lanes_update(typingctx, a, fmask, in_pre, in_w, narrow, lo, split, hi, i, synchronous):
+    """a[i] += the pull of its fired in-edges, fired lanes first reset to zero: a fired
+    lane keeps the input from later cells (in-edges split..hi; all in-edges when
+    synchronous), the others add every fired in-edge. The electrode input is already in
+    a[i]'s unfired lanes (see _lanes_push). Idle lanes add nothing: no pre fires in them.
+
+    So a[i] = (a[i] & ~fired) + c with c = late + (early & ~fired) (file order) or late +
+    early (synchronous), c summed in in_w's dtype, or in int8 where narrow[i] (the
+    |in-weights| of cell i add up to at most 127: no partial sum can leave int8, and the
+    pull then ANDs and adds the fired-lane rows as loaded), and c and the fired lanes
+    widened to a's dtype piece by piece from memory (a sign-extending load each): the
+    select between kept and summed input runs once, at the narrow width, where it ran on
+    both widened rows (and the electrode input and the active mask with them)."""
+    sig = types.void(a, fmask, in_pre, in_w, narrow, lo, split, hi, i, synchronous)
 
     def codegen(context, builder, sig, args):
         a_a = context.make_array(sig.args[0])(context, builder, args[0])
-        m_a = context.make_array(sig.args[2])(context, builder, args[2])
-        s_a = context.make_array(sig.args[3])(context, builder, args[3])
-        pre_a = context.make_array(sig.args[5])(context, builder, args[5])
-        w_a = context.make_array(sig.args[6])(context, builder, args[6])
-        n_a = context.make_array(sig.args[7])(context, builder, args[7])
-        lo, split, hi, i, sync = args[8:13]
+        m_a = context.make_array(sig.args[1])(context, builder, args[1])
+        pre_a = context.make_array(sig.args[2])(context, builder, args[2])
+        w_a = context.make_array(sig.args[3])(context, builder, args[3])
+        n_a = context.make_array(sig.args[4])(context, builder, args[4])
+        lo, split, hi, i, sync = args[5:10]
         sv = _lanes(context, sig.args[0].dtype)
         pv = _lanes(context, sig.args[3].dtype)
-        mty = _lanes(context, sig.args[2].dtype)
-        late_slot, total_slot = cgutils.alloca_once(builder, pv), cgutils.alloca_once(builder, pv)
+        mty = _lanes(context, sig.args[1].dtype)
+        per, n_pieces = _pieces(sv)
+        frow = _row_ptr(builder, m_a, i, mty)
+        f8 = _vload(builder, frow)
+        arow = _row_ptr(builder, a_a, i, sv)
+
+        def finish(sum_ty):
+            # c = late + (early & ~fired), or late + early; then the row, piece by piece
+            late = _pull(builder, _zeros(sum_ty), m_a, mty, pre_a, w_a, split, hi)
+            early = _pull(builder, _zeros(sum_ty), m_a, mty, pre_a, w_a, lo, split)
+            f = f8 if sum_ty == mty else builder.sext(f8, sum_ty)
+            unfired = builder.xor(f, ir.Constant(sum_ty, [-1] * LANE_BLOCK))
+            c = builder.add(late, builder.select(sync, early, builder.and_(early, unfired)))
+            buf = cgutils.alloca_once(builder, sum_ty)
+            _vstore(builder, c, buf)
+            for p in range(n_pieces):
+                ptr = _state_piece_ptr(builder, arow, p, per)
+                old = _vload(builder, ptr)
+                fp = _narrow_piece(builder, frow, p, per, sv.element)
+                cp = _narrow_piece(builder, buf, p, per, sv.element)
+                keep = builder.xor(fp, ir.Constant(fp.type, [-1] * per))
+                _vstore(builder, builder.add(builder.and_(old, keep), cp), ptr)
+
         flag = builder.load(builder.gep(n_a.data, [i]))
         is_narrow = builder.icmp_unsigned("!=", flag, ir.Constant(flag.type, 0))
         with builder.if_else(is_narrow, likely=True) as (then, otherwise):
             with then:
-                late8 = _pull(builder, _zeros(mty), m_a, mty, pre_a, w_a, split, hi)
-                total8 = _pull(builder, late8, m_a, mty, pre_a, w_a, lo, split)
-                builder.store(builder.sext(late8, pv), late_slot)
-                builder.store(builder.sext(total8, pv), total_slot)
+                finish(mty)
             with otherwise:
-                late = _pull(builder, _zeros(pv), m_a, mty, pre_a, w_a, split, hi)
-                builder.store(late, late_slot)
-                builder.store(_pull(builder, late, m_a, mty, pre_a, w_a, lo, split), total_slot)
-        late, total = builder.load(late_slot), builder.load(total_slot)
-        kept = builder.select(sync, total, late)
-        inp = builder.add(total, _vload(builder, _row_ptr(builder, s_a, i, pv)))
-        on_a = context.make_array(sig.args[4])(context, builder, args[4])
-        inp = builder.and_(inp, _vload(builder, builder.bitcast(on_a.data, pv.as_pointer())))
-        if sv.element.width > pv.element.width:
-            kept, inp = builder.sext(kept, sv), builder.sext(inp, sv)
-        p = _row_ptr(builder, a_a, i, sv)
-        old = _vload(builder, p)
-        # the fired lanes from this cell's int8 all-ones row, widened to the state's
-        # width: a sign-extending load per register, where expanding the 64-bit mask
-        # (chunk broadcast, AND, compare, then widening) took three times the instructions
-        fi = builder.icmp_signed("<", builder.sext(_vload(builder, _row_ptr(builder, m_a, i, mty)), sv), _zeros(sv))
-        # fired lanes are active ones (see _lanes_threshold); idle lanes add nothing
-        # (inp & 0) and so store back their old value: a plain store, where a select
-        # against the loaded row becomes a masked store (vpmaskmov: microcoded on AMD,
-        # it was the kernel's hottest instruction)
-        new = builder.select(fi, kept, builder.add(old, inp))
-        _vstore(builder, new, p)
+                finish(pv)
         return context.get_dummy_value()
 
     return sig, codegen
 
 
 @intrinsic
-def _lanes_push(typingctx, stim, lanes, out_post, out_w, lo, hi):
-    """stim[out_post[k]] += out_w[k] in the lanes set in ``lanes``, k in lo..hi-1."""
-    sig = types.void(stim, lanes, out_post, out_w, lo, hi)
+def _lanes_push(typingctx, a, fmask, lanes, out_post, out_w, lo, hi):
+    """a[out_post[k]] += out_w[k] in the lanes set in ``lanes`` where out_post[k] did not
+    fire (fmask), k in lo..hi-1: the electrode input, added to the state itself (a fired
+    cell loses it, see _lanes_update), so the update reads no electrode-input row and
+    nothing is cleared after the tick."""
+    sig = types.void(a, fmask, lanes, out_post, out_w, lo, hi)
 
     def codegen(context, builder, sig, args):
-        s_a = context.make_array(sig.args[0])(context, builder, args[0])
-        post_a = context.make_array(sig.args[2])(context, builder, args[2])
-        w_a = context.make_array(sig.args[3])(context, builder, args[3])
-        pv = _lanes(context, sig.args[0].dtype)
-        m = _bits(builder, args[1])
-        lo, hi = args[4], args[5]
+        a_a = context.make_array(sig.args[0])(context, builder, args[0])
+        m_a = context.make_array(sig.args[1])(context, builder, args[1])
+        post_a = context.make_array(sig.args[3])(context, builder, args[3])
+        w_a = context.make_array(sig.args[4])(context, builder, args[4])
+        sv = _lanes(context, sig.args[0].dtype)
+        mty = _lanes(context, sig.args[1].dtype)
+        per, n_pieces = _pieces(sv)
+        on = builder.sext(_bits(builder, args[2]), mty)
+        buf = cgutils.alloca_once(builder, mty)
+        lo, hi = args[5], args[6]
         with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
             k = builder.add(lo, loop.index)
-            w = context.cast(builder, builder.load(builder.gep(w_a.data, [k])), sig.args[3].dtype, sig.args[0].dtype)
-            p = _row_ptr(builder, s_a, builder.load(builder.gep(post_a.data, [k])), pv)
-            _vstore(builder, builder.add(_vload(builder, p), builder.select(m, _splat(builder, w, pv), _zeros(pv))), p)
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-@intrinsic
-def _lanes_clear(typingctx, stim, out_post, lo, hi):
-    """stim[out_post[k]] = 0, k in lo..hi-1."""
-    sig = types.void(stim, out_post, lo, hi)
-
-    def codegen(context, builder, sig, args):
-        s_a = context.make_array(sig.args[0])(context, builder, args[0])
-        post_a = context.make_array(sig.args[1])(context, builder, args[1])
-        pv = _lanes(context, sig.args[0].dtype)
-        with cgutils.for_range(builder, builder.sub(args[3], args[2])) as loop:
-            r = builder.load(builder.gep(post_a.data, [builder.add(args[2], loop.index)]))
-            _vstore(builder, _zeros(pv), _row_ptr(builder, s_a, r, pv))
+            w = context.cast(builder, builder.load(builder.gep(w_a.data, [k])), sig.args[4].dtype, sig.args[0].dtype)
+            r = builder.load(builder.gep(post_a.data, [k]))
+            f8 = _vload(builder, _row_ptr(builder, m_a, r, mty))
+            _vstore(builder, builder.and_(on, builder.xor(f8, ir.Constant(mty, [-1] * LANE_BLOCK))), buf)
+            arow = _row_ptr(builder, a_a, r, sv)
+            ws = _splat(builder, w, ir.VectorType(sv.element, per))
+            for p in range(n_pieces):
+                ptr = _state_piece_ptr(builder, arow, p, per)
+                mp = _narrow_piece(builder, buf, p, per, sv.element)
+                _vstore(builder, builder.add(_vload(builder, ptr), builder.and_(mp, ws)), ptr)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -674,7 +696,7 @@ def update_order(in_ptr, in_split):
     """The order the lane kernel updates cells in: by (later, earlier) in-degree, stably
     (cell index breaking ties), so (N,) int64.
 
-    Not by index: the update reads only fmask and stim, fixed within the tick, so the order
+    Not by index: the update reads only fmask and its own row, so the order
     cannot change a result, and runs of equal trip counts let the branch predictor learn
     the two pull loops' exits (mispredicted at nearly every cell in index order). Two
     counting-sort passes (earlier, then later in-degree: O(N + in-degree)) rather than an
@@ -712,14 +734,13 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
     # Scratch allocated once per call, not per block: a one-tick call (the closed loop)
     # would otherwise spend more on allocating and zeroing than on the tick. The closed
     # loop pays this set-up once per period per thread, so only what is read before it is
-    # written is zeroed: every tick leaves stim and electrode as it found them
-    # (zero); fired and fmask are written for every cell by the threshold pass before the
-    # pull reads them, totals by _lanes_sum, padded and cols by the block copy.
+    # written is zeroed: every tick leaves electrode as it found it (zero); fired and
+    # fmask are written for every cell by the threshold pass before the pull reads them,
+    # totals by _lanes_sum, padded and cols by the block copy.
     fired = np.empty(n_cells, dtype=np.int64)  # lane bits
     fmask = np.empty((n_cells, LANE_BLOCK), dtype=np.int8)  # the same lanes, all-ones elements (see _pull)
     order = update_order(in_ptr, in_split)
     electrode = np.zeros(n_cells, dtype=np.int64)  # lane bits of electrode-fired cells
-    stim = np.zeros((n_cells, LANE_BLOCK), dtype=in_w.dtype)
     totals = np.empty((2, LANE_BLOCK), dtype=np.int64)
     union = np.empty(n_cells + 1, dtype=np.int64)  # see _join
     # cells whose pull may sum in int8 (see _lanes_update). This runs once per call, and
@@ -749,7 +770,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active,
                          shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
                          clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired,
-                         electrode, stim, totals, union, fmask, order, narrow)
+                         electrode, totals, union, fmask, order, narrow)
         else:
             # the block's state columns; padding lanes (of a last, partial block) stay
             # inactive and zero
@@ -764,7 +785,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr,
                          shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                          clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode,
-                         stim, totals, union, fmask, order, narrow)
+                         totals, union, fmask, order, narrow)
             for i in range(n_cells):
                 for l in range(n_lanes):
                     accT[i, cols[l]] = padded[i, l]
@@ -825,7 +846,7 @@ def _join_lanes(typingctx, bits, cells, n, inst_ptr, inst_cell, q0, n_lanes, act
 def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                  out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
                  inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
-                 rec_fired, motor, overflow, fired, electrode, stim, totals, union, fmask, order, narrow):
+                 rec_fired, motor, overflow, fired, electrode, totals, union, fmask, order, narrow):
     """Every tick of one block: ``a`` (N, LANE_BLOCK) is its state (a view of the batch's
     or a padded copy); lanes n_lanes.. are padding."""
     n_cells = a.shape[0]
@@ -834,7 +855,6 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
     one = np.int64(1)
     total_l = totals[0]
     total_r = totals[1]
-    on_lanes = np.zeros(LANE_BLOCK, dtype=stim.dtype)  # all-ones in the active lanes
     idle_lanes = np.zeros(LANE_BLOCK, dtype=a.dtype)  # all-ones in the idle lanes
     for t in range(n_ticks):
         act = np.int64(0)
@@ -842,7 +862,6 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
             on = l < n_lanes and active[t, b0 + l]
             if on:
                 act |= one << l
-            on_lanes[l] = -1 if on else 0
             idle_lanes[l] = 0 if on else -1
         for k in range(inject_ptr[t], inject_ptr[t + 1]):
             c = inject_cell[k]
@@ -866,7 +885,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                         overflow[blk, 2] = b0 + l
             return
         # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
-        #    then one masked push of its out-weights
+        #    then one masked push of its out-weights into the targets' unfired lanes
         # Per event an OR of its lanes into the cell's bits; a cell joins the union when its
         # bits first become non-zero, appended without a branch (a membership test and
         # branch per event cost ~19 ns per event; a scan of every cell after, the next
@@ -879,16 +898,14 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
             n_union = _join_lanes(electrode, union, n_union, inst_ptr, inst_cell, t * n_inst + b0, n_lanes, act)
         for u in range(n_union):
             s = union[u]
-            _lanes_push(stim, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
+            _lanes_push(a, fmask, electrode[s], out_post, out_w, out_ptr[s], out_ptr[s + 1])
         # 3. every cell pulls from its fired in-edges and updates
         for r in range(n_cells):
             i = order[r]
-            _lanes_update(a, fired, fmask, stim, on_lanes, in_pre, in_w, narrow, in_ptr[i], in_split[i],
-                          in_ptr[i + 1], i, synchronous)
+            _lanes_update(a, fmask, in_pre, in_w, narrow, in_ptr[i], in_split[i], in_ptr[i + 1], i, synchronous)
         for u in range(n_union):
             s = union[u]
             electrode[s] = 0
-            _lanes_clear(stim, out_post, out_ptr[s], out_ptr[s + 1])
         for k in range(clamp_cell.shape[0]):
             for l in range(n_lanes):
                 if (act >> l) & 1:
