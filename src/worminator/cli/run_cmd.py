@@ -30,7 +30,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of every source of variation (default 0)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default runs/latest; with --replay --nwb: the replayed file's folder)")
-    p.add_argument("--model", default="busbice", help="neuron model (default busbice)")
+    p.add_argument("--model", default="busbice", metavar="NAME|FILE.py",
+                   help="neuron model: a name from `worminator models`, or a model file (a model written in one "
+                        "file: docs/models.md 'Writing a neuron model'); default busbice")
     p.add_argument("--population", action="append", default=[], metavar="MODEL:CELLS[@dt=STEP]",
                    help="run CELLS (names, globs, groups) with MODEL instead of --model, at its own time step "
                         "STEP if given (s, ms or us; a multiple of the finest); repeatable, first match wins; e.g. "
@@ -100,6 +102,12 @@ def run(args) -> int:
             require_mujoco()
         except ConfigError as exc:
             raise ConfigError(f"--physics mujoco: {exc}") from None
+    from worminator.models.base import get_model
+
+    try:
+        get_model(args.model)  # a registered name or a model file, told now naming the flag
+    except ConfigError as exc:
+        raise ConfigError(f"--model {args.model}: {exc}") from None
     populations = parse_populations(args.population)
     model_params = parse_model_params(args.model_param, args.model)
     config = LoopConfig(
@@ -164,11 +172,10 @@ def parse_populations(values: list[str]) -> tuple[tuple[str, str], ...]:
         if not sep or not model or not cells:
             raise ConfigError(f"--population {value!r}: expected MODEL:CELLS[@dt=STEP], e.g. hh:'AVA*,AVB*'@dt=0.01ms")
         _split_dt(cells, f"--population {model}:")  # a bad @dt= is told here, naming the flag
-        if model != "busbice":
-            try:
-                get_model(model)
-            except ConfigError as exc:
-                raise ConfigError(f"--population {value!r}: {exc}") from None
+        try:
+            get_model(model)  # a registered name or a model file (FILE.py)
+        except ConfigError as exc:
+            raise ConfigError(f"--population {value!r}: {exc}") from None
         out.append((model, cells))
     return tuple(out)
 

@@ -20,20 +20,23 @@ from worminator.errors import ConfigError, SelectionError
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="simulate a connectome under an electrode schedule; save the recording")
     add_source_argument(p)
-    p.add_argument("--model", default="busbice", help="neuron model (busbice, lif; default busbice)")
+    p.add_argument("--model", default="busbice", metavar="NAME|FILE.py",
+                   help="neuron model: a name from `worminator models` or a model file (default busbice)")
     p.add_argument("--stimulus", metavar="SCHEDULE.csv", type=Path,
                    help="CSV with columns tick,neuron (optional instance): each row fires that neuron by electrode")
     p.add_argument("--ticks", type=int, required=True, metavar="N", help="number of ticks to run")
     p.add_argument("--out", type=Path, required=True, metavar="REC.npz",
                    help="recording to write (.npz; .parquet for a table; .nwb for NWB, needs worminator[nwb])")
     p.add_argument("--order", choices=("file", "synchronous"), default="file",
-                   help="busbice update order (default: file, the original's sweep)")
+                   help="update order of a model with an order option (busbice's; default: file, the "
+                        "original's sweep)")
     p.add_argument("--motor-readout", choices=READOUTS, default="published",
                    help="motor readout, as `run --readout`: Busbice's muscle lists as published (default; "
                         "MDL21/MVL21 on the right list) or corrected, every body-wall muscle (muscles), "
                         "head motor neurons (motor-neurons, fired cells counted), or auto; see docs/datasets.md")
     p.add_argument("--instances", type=int, default=1, metavar="B", help="batch size (default 1)")
-    p.add_argument("--dtype", choices=("int32", "int64"), default="int64", help="busbice accumulator type")
+    p.add_argument("--dtype", choices=("int32", "int64"), default=None,
+                   help="state type of a model with a dtype option (busbice's accumulators; default int64)")
     p.add_argument("--dt", dest="dt_s", type=float, default=None, metavar="SECONDS", help="tick duration")
     p.add_argument("--record", metavar="CELLS", default=None,
                    help="cells to record (names, globs, groups; default every cell)")
@@ -41,10 +44,8 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    import numpy as np
-
     from worminator.engine import Schedule, Simulation, compile_network
-    from worminator.models.busbice import BusbiceModel
+    from worminator.models.base import get_model
 
     # flags checked here so that messages name the flag, not the library's parameter
     require_at_least("--ticks", args.ticks, 0)
@@ -60,8 +61,18 @@ def run(args) -> int:
         from worminator.export.nwb import require_pynwb
 
         require_pynwb()  # before the run: a missing extra is told at once
+    try:
+        model = get_model(args.model)  # a registered name or a model file
+    except ConfigError as exc:
+        raise ConfigError(f"--model {args.model}: {exc}") from None
+    # --order and --dtype are the model's constructor options, where it has them
+    options = model.options()
+    if args.dtype is not None and "dtype" not in options:
+        raise ConfigError(f"--dtype {args.dtype}: model {model.name} has no dtype option "
+                          f"(its options: {', '.join(options) or 'none'})")
+    given = {k: v for k, v in (("order", args.order), ("dtype", args.dtype)) if k in options and v is not None}
+    model = model.with_options(**given)
     connectome = load_source(args)
-    model = BusbiceModel(order=args.order, dtype=np.dtype(args.dtype)) if args.model == "busbice" else args.model
     net = compile_network(connectome, model, readout=args.motor_readout, dt_s=args.dt_s, order=args.order)
     _tell_readout(args.motor_readout, net, connectome.name or str(connectome.source))
     schedule = Schedule.from_csv(args.stimulus, net) if args.stimulus else None
@@ -74,7 +85,8 @@ def run(args) -> int:
             n_recorded = len(net.select(args.record))
         except SelectionError as exc:
             raise SelectionError(f"--record {args.record}: {exc}") from None
-    itemsize = np.dtype(args.dtype).itemsize if args.model == "busbice" else 8
+    # the recording keeps each cell's primary state in its model's dtype
+    itemsize = max(p.model.init_state(p.params, 1)[p.model.primary].dtype.itemsize for p in net.populations)
     _check_memory(args.ticks, args.instances, net.n_cells, n_recorded, itemsize)
     sim = Simulation(net, args.instances)
     if args.record:

@@ -30,9 +30,8 @@ from worminator.connectome.types import SYNAPSE_CLASSES, Connectome
 from worminator.engine.graded_links import SCALE_PARAM as GRADED_SCALE
 from worminator.engine.population_time import fmt_dt, split_selection_dt, whole_ticks
 from worminator.errors import ConfigError
-from worminator.models.base import NeuronModel, get_model, per_cell
-from worminator.models.busbice import BusbiceModel
-from worminator.models.contract import ContractModel, spec_of
+from worminator.models.base import NeuronModel, get_model, is_model_file, per_cell
+from worminator.models.contract import spec_of
 
 
 @dataclass(frozen=True)
@@ -150,9 +149,11 @@ class Network:
     # -- time -----------------------------------------------------------------------------
     @property
     def continuous_time(self) -> bool:
-        """Whether some population integrates over ``dt_s`` (its parameters carry a
-        ``dt_s``, as lif's do); busbice has no time constant: a tick is its unit of time."""
-        return any("dt_s" in p.params for p in self.populations)
+        """Whether some population integrates over ``dt_s`` (its model's
+        :attr:`~worminator.models.base.NeuronModel.time_step` is ``"dt_s"``, as lif's and the
+        contract models' are); a ``"tick"`` model (busbice) has no time constant: a tick is
+        its unit of time."""
+        return any(p.model.time_step == "dt_s" for p in self.populations)
 
     def steps_per_period(self, period_s: float) -> int:
         """Engine ticks in one closed-loop period of ``period_s`` seconds.
@@ -306,8 +307,11 @@ def compile_network(
         run that model; e.g. ``[("lif", "AVA*,AVB*")]`` with ``model="busbice"`` mixes both.
         A population's own time step: ``(model, selection, dt_s)`` or a selection ending in
         ``@dt=0.01ms``; the others step at ``dt_s`` (docs/models.md "Time").
-    params: per model name, parameter overrides (scalars or per-population arrays).
-    order: busbice update order, "file" (the original's sweep) or "synchronous".
+    params: per model name, parameter overrides (scalars or per-population arrays), and
+        the model's constructor options (:meth:`NeuronModel.options`: busbice's ``order``,
+        ``dtype``), which configure the population's model instance.
+    order: the update order, "file" (the original's sweep) or "synchronous", of every model
+        with an ``order`` option (busbice's; ``params`` may set it per model instead).
     readout: a named readout (``auto``, ``published`` / ``corrected`` Busbice muscle lists,
         ``muscles``, ``motor-neurons``: :mod:`worminator.connectome.readouts`), (left names,
         right names), or None. Cells of a named readout absent from the connectome are left
@@ -321,25 +325,26 @@ def compile_network(
         every population's model has them (``ModelSpec.gap``), else summed as published.
     """
     c = connectome
-    params = {k: dict(v) for k, v in (params or {}).items()}
+    # a model file's parameters may be keyed by its path (run --model FILE.py --model-param)
+    params = {(get_model(k).name if is_model_file(k) else k): dict(v) for k, v in (params or {}).items()}
     entries = [_population_entry(e) for e in populations or []] + [(model, None, None)]
+    resolved = [_model_instance(m, order, params) for m, _, _ in entries]
     if dt_s is None:
-        # the step of populations without their own: a dt_s given among a model's parameters
-        # (lif's, a contract model's) sets it
-        given = [v["dt_s"] for k, v in params.items() if "dt_s" in v and (k == "lif" or _is_contract(k))]
+        # the step of populations without their own: a dt_s given among the parameters of a
+        # model that integrates over one (time_step "dt_s"), the --model's first
+        given = [params[m.name]["dt_s"] for m in reversed(resolved)
+                 if m.time_step == "dt_s" and "dt_s" in params.get(m.name, {})]
+        given += [v["dt_s"] for k, v in params.items() if "dt_s" in v and _takes_dt_s(k)]
         # else the finest step a contract model declares (hh: 0.025 ms) among them, else 1 ms
-        declared = [s.default_dt_s for m, _, own in entries
-                    if own is None and (s := spec_of(_model_instance(m, order))) is not None and s.default_dt_s]
+        declared = [s.default_dt_s for m, (_, _, own) in zip(resolved, entries, strict=True)
+                    if own is None and (s := spec_of(m)) is not None and s.default_dt_s]
         fallback = min(declared) if declared else 1e-3
-        dt_s = float(params.get("lif", {}).get("dt_s", given[0] if given else fallback))
+        dt_s = float(given[0] if given else fallback)
     if dt_s <= 0:
         raise ConfigError(f"dt_s must be positive, got {dt_s}")
 
     owner = np.full(c.n_cells, -1, dtype=np.int64)
-    resolved: list[NeuronModel] = []
-    for k, (m, selection, _) in enumerate(entries):
-        inst = _model_instance(m, order)
-        resolved.append(inst)
+    for k, (_, selection, _) in enumerate(entries):
         idx = np.arange(c.n_cells) if selection is None else c.select(selection)
         idx = idx[owner[idx] < 0]
         owner[idx] = k
@@ -347,10 +352,10 @@ def compile_network(
     # the engine ticks at the finest step; every population's step is a whole number of ticks
     step_s = {k: float(entries[k][2] or dt_s) for k in present}
     tick_s = min(step_s.values(), default=dt_s)
-    if any(entries[k][2] is not None for k in present) and all(isinstance(resolved[k], BusbiceModel)
-                                                               for k in present):
-        raise ConfigError("a busbice population's own @dt= needs a continuous-time population beside it: "
-                          "busbice alone ticks once per closed-loop period")
+    if any(entries[k][2] is not None for k in present) and all(resolved[k].time_step == "tick" for k in present):
+        names = ", ".join(sorted({resolved[k].name for k in present}))
+        raise ConfigError(f"a {names} population's own @dt= needs a continuous-time population beside it: "
+                          f"{names} (time step \"tick\") alone ticks once per closed-loop period")
     # graded cells drive the other populations' cells: each takes its graded_in_scale
     graded_sources = any((s := spec_of(resolved[k])) is not None and s.graded is not None for k in present)
     pops = []
@@ -363,12 +368,12 @@ def compile_network(
                 f"the network's finest step {fmt_dt(tick_s)} (every population's step must be a multiple of it)")
         cells_k = np.flatnonzero(owner == k).astype(np.int64)
         names = tuple(c.cells[i] for i in cells_k)
-        overrides = params.get(inst.name)
+        overrides = _without_options(inst, params.get(inst.name))
         scale = None
         if overrides and GRADED_SCALE in overrides:  # the engine's parameter, not the model's
             overrides = dict(overrides)
             scale = overrides.pop(GRADED_SCALE)
-        if not isinstance(inst, BusbiceModel):  # lif and contract models integrate over their step
+        if inst.time_step == "dt_s":  # the model integrates over its population's step
             overrides = {**(overrides or {}), "dt_s": step_s[k]}
         p = inst.params(names, overrides)
         if graded_sources:
@@ -490,19 +495,33 @@ def _population_entry(entry) -> tuple[Any, Any, float | None]:
     return m, selection, None if own is None else float(own)
 
 
-def _is_contract(name: str) -> bool:
+def _takes_dt_s(name: str) -> bool:
+    """Whether the registered model ``name`` integrates over a ``dt_s`` parameter."""
     try:
-        return isinstance(get_model(name), ContractModel)
+        return get_model(name).time_step == "dt_s"
     except ConfigError:
         return False
 
 
-def _model_instance(m, order: str) -> NeuronModel:
-    if isinstance(m, NeuronModel):
-        return m
-    if m == "busbice":
-        return BusbiceModel(order=order)
-    return get_model(m)
+def _model_instance(m, order: str, params: Mapping[str, Mapping[str, Any]]) -> NeuronModel:
+    """The model instance of a population: ``m`` itself when given as one, else the
+    registered model (or a model file's: :func:`~worminator.models.base.get_model`),
+    configured by its constructor options among its ``params``, and ``order`` where it
+    takes one and was named (:meth:`~worminator.models.base.NeuronModel.with_options`)."""
+    inst = get_model(m)
+    opts = inst.options()
+    given = {k: v for k, v in params.get(inst.name, {}).items() if k in opts}
+    if "order" in opts and not isinstance(m, NeuronModel):  # an instance given keeps its own
+        given.setdefault("order", order)
+    return inst.with_options(**given) if given else inst
+
+
+def _without_options(model: NeuronModel, overrides):
+    """``overrides`` less the model's constructor options (they configured the instance)."""
+    if not overrides:
+        return overrides
+    opts = model.options()
+    return {k: v for k, v in overrides.items() if k not in opts} if opts else overrides
 
 
 def _resolve_readout(net: Network, readout) -> MotorReadout | None:

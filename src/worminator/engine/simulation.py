@@ -27,10 +27,9 @@ from worminator.engine.kernels import (
 from worminator.engine.network import Network
 from worminator.engine.recording import Recording
 from worminator.errors import ConfigError, SimulationError
-from worminator.models.base import PeriodCall
+from worminator.models.base import PeriodCall, step_kernels_of
 from worminator.models.busbice import (
     LANE_BLOCK,
-    BusbiceModel,
     run_busbice,
     run_busbice_lanes,
     run_busbice_lanes_serial,
@@ -100,13 +99,15 @@ class Simulation:
         self._scratch = None
         self._plan = None
         model = network.single_model
-        # the fused busbice kernels read the motor lists' state; a "fired" readout (motor
+        # busbice's fused kernels, for a model that runs on them (its declared step kernels:
+        # models.base.step_kernels_of), read the motor lists' state; a "fired" readout (motor
         # neurons) takes the general path
         self._fused_busbice = (
-            self._allow_fused and isinstance(model, BusbiceModel) and network.integer_weights()
-            and (network.readout is None or network.readout.variable == "state")
+            self._allow_fused and model is not None and step_kernels_of(model) == "busbice"
+            and network.integer_weights() and (network.readout is None or network.readout.variable == "state")
         )
-        self._is_integer = all(isinstance(p.model, BusbiceModel) for p in network.populations)
+        # integer state (NeuronModel.integer_state): int64 recordings and readout, no finite check
+        self._is_integer = all(p.model.integer_state for p in network.populations)
         # a model-supplied fused kernel (contract models: composed from their spec)
         self._fused_kernel = model.fused_kernel() if self._allow_fused and model is not None else None
         if self._fused_busbice:
@@ -155,7 +156,8 @@ class Simulation:
 
     @property
     def state(self) -> np.ndarray:
-        """(B, N) copy of every cell's primary state (int64 for busbice, float64 otherwise)."""
+        """(B, N) copy of every cell's primary state (int64 where every population's model
+        has integer state, as busbice's, float64 otherwise)."""
         dtype = np.int64 if self._is_integer else np.float64
         out = np.zeros((self.n_instances, self.network.n_cells), dtype=dtype)
         for p, s in zip(self.network.populations, self._state, strict=True):
@@ -616,7 +618,7 @@ class Simulation:
     def _advance_fused_busbice(self, n_ticks, fire_events, inject, clamps, active, record_cells, want_fired):
         B, N = self.n_instances, self.network.n_cells
         pop = self.network.populations[0]
-        model: BusbiceModel = pop.model
+        model = pop.model  # one whose step kernels are busbice's (step_kernels_of)
         acc = self._state[0]["acc"]
         shared_ptr, shared_cell, inst_ptr, inst_cell = pack_fire_events(n_ticks, B, fire_events)
         inj_t = [np.repeat(on, s.cells.size) for on, s in inject]

@@ -25,6 +25,7 @@ its fused kernel are composed from the spec (:mod:`worminator.engine.composer`).
 
 from __future__ import annotations
 
+import os
 from abc import ABC, abstractmethod
 from typing import Any, ClassVar, NamedTuple
 
@@ -97,6 +98,53 @@ class NeuronModel(ABC):
     #: ``"lif"`` (:func:`worminator.models.lif.run_lif` / ``run_lif_lanes``), or None: its
     #: :meth:`fused_kernel` or the general path. A subclass that changes the step says None.
     step_kernels: ClassVar[str | None] = None
+
+    # -- declarations the engine reads instead of the model's name (issue 10) --------------
+    @property
+    def integer_state(self) -> bool:
+        """Whether the model's state is integer (busbice's accumulators): the engine then
+        keeps the recorded state and the motor readout of a network of such models alone in
+        int64, ablated cells rest at 0, and no finite check runs. Derived from
+        :attr:`primary_dtype`; a model may declare it as a class attribute instead."""
+        return np.dtype(self.primary_dtype).kind in "iu"
+
+    @property
+    def time_step(self) -> str:
+        """How the model advances: ``"dt_s"``, it integrates over a ``dt_s`` parameter (lif,
+        every contract model: compile_network passes each population's step in it), or
+        ``"tick"``, one update per engine tick without a time constant (busbice: one tick per
+        closed-loop period, by its definition). Derived from whether ``dt_s`` is among the
+        model's parameters (:func:`param_names`); a model may declare it as a class
+        attribute instead."""
+        return "dt_s" if "dt_s" in param_names(self) else "tick"
+
+    def options(self) -> dict[str, Any]:
+        """name -> current value of each constructor option (the keyword arguments with a
+        default of the model's ``__init__``, kept on the instance under the same name:
+        busbice's ``order`` and ``dtype``). They are given like parameters,
+        ``compile_network(params={NAME: {"order": "synchronous"}})``, and compile_network
+        builds the configured instance (:meth:`with_options`)."""
+        import inspect
+
+        try:
+            sig = inspect.signature(type(self).__init__)
+        except (TypeError, ValueError):
+            return {}
+        kinds = (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)
+        return {n: getattr(self, n, q.default) for n, q in list(sig.parameters.items())[1:]
+                if q.kind in kinds and q.default is not inspect.Parameter.empty}
+
+    def with_options(self, **given: Any) -> NeuronModel:
+        """This model with the constructor options ``given`` (:meth:`options`): itself when
+        they are its own already, else a new instance; ConfigError naming an unknown option."""
+        current = self.options()
+        unknown = sorted(set(given) - set(current))
+        if unknown:
+            listed = ", ".join(current) or "none"
+            raise ConfigError(f"{self.name} has no option {unknown[0]!r}; its options: {listed}")
+        if all(_same(current[k], v) for k, v in given.items()):
+            return self
+        return type(self)(**{**current, **given})
 
     @abstractmethod
     def params(self, cells: tuple[str, ...], overrides: dict[str, Any] | None = None) -> dict[str, np.ndarray]:
@@ -198,10 +246,87 @@ def register_lazy(name: str, module: str) -> None:
     _LAZY[name] = module
 
 
+def _same(a, b) -> bool:
+    try:
+        return bool(a == b)
+    except (TypeError, ValueError):
+        return a is b
+
+
+def step_kernels_of(model: NeuronModel) -> str | None:
+    """Which hand-written step() kernels run a network of ``model`` alone: its declared
+    :attr:`NeuronModel.step_kernels`, else ``"busbice"`` for a model whose compiled closed
+    loop is the ``"fused"`` period loop (that loop ticks it from busbice's own tick plan,
+    so such a model is busbice's step), else None."""
+    if model.step_kernels is not None:
+        return model.step_kernels
+    return "busbice" if model.period_loop == "fused" else None
+
+
+#: model files loaded by path: resolved path -> the models the file registered
+_FILES: dict[str, tuple[NeuronModel, ...]] = {}
+
+
+def is_model_file(name: object) -> bool:
+    """Whether ``name`` names a model file (a path ending in ``.py``) rather than a model."""
+    return isinstance(name, str) and name.endswith(".py")
+
+
+def load_model_file(path: str | os.PathLike) -> tuple[NeuronModel, ...]:
+    """Import the model file ``path`` (once per process) and return the models it
+    registered (:func:`register_model`, or a contract spec's ``register_spec``); then they
+    are known by name too. ConfigError, one line naming the file, when it is missing, fails
+    to import, registers no model or re-registers a name another source registered."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    file = Path(path).expanduser()
+    if file.suffix != ".py":
+        raise ConfigError(f"model file {str(path)!r}: expected a Python file ending in .py")
+    if not file.is_file():
+        raise ConfigError(f"model file {str(path)!r}: no such file")
+    key = str(file.resolve())
+    if key in _FILES:
+        return _FILES[key]
+    before = dict(_REGISTRY)
+    module_name = f"worminator_model_file_{abs(hash(key)):x}"
+    spec = importlib.util.spec_from_file_location(module_name, file)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[module_name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:  # the user's file: any error is told in one line, naming it
+        del sys.modules[module_name]
+        _REGISTRY.clear()
+        _REGISTRY.update(before)
+        raise ConfigError(f"model file {str(path)!r} failed to import: {type(exc).__name__}: {exc}") from None
+    new = tuple(m for n, m in _REGISTRY.items() if before.get(n) is not m)
+    clash = sorted(m.name for m in new if m.name in before or m.name in _LAZY)
+    if clash:
+        _REGISTRY.clear()
+        _REGISTRY.update(before)
+        raise ConfigError(f"model file {str(path)!r} registers {clash[0]!r}, a model already known by that name; "
+                          "give its model another name")
+    if not new:
+        raise ConfigError(f"model file {str(path)!r} registers no model (call register_model(...) or "
+                          "register_spec(SPEC) in it; docs/models.md 'Writing a neuron model')")
+    _FILES[key] = new
+    return new
+
+
 def get_model(name: str | NeuronModel) -> NeuronModel:
-    """The registered model called ``name``; a ConfigError listing the known ones otherwise."""
+    """The registered model called ``name``, or the one model the file ``name`` (a path
+    ending in ``.py``: :func:`load_model_file`) registers; a ConfigError listing the known
+    ones otherwise."""
     if isinstance(name, NeuronModel):
         return name
+    if is_model_file(name):
+        models = load_model_file(name)
+        if len(models) != 1:
+            raise ConfigError(f"model file {name!r} registers {len(models)} models "
+                              f"({', '.join(m.name for m in models)}); use one file per model")
+        return models[0]
     if name not in _REGISTRY and name in _LAZY:
         import importlib
 
@@ -220,7 +345,8 @@ def param_defaults(model: NeuronModel) -> dict[str, Any]:
     """name -> default of each parameter that ``model.params`` takes as an override, as
     ``worminator models`` lists them: a contract model's spec parameters (its ``preset``
     and ``dt_s`` come on top: :func:`param_names`); a hand-written model's ``<Name>Params``
-    class in its module (busbice: ``BusbiceParams``), whose names carry their units."""
+    class in its module (busbice: ``BusbiceParams``), whose names carry their units, or
+    else its nearest base class's."""
     from worminator.models.contract import spec_of
 
     spec = spec_of(model)
@@ -228,8 +354,14 @@ def param_defaults(model: NeuronModel) -> dict[str, Any]:
         return {q.name: q.default for q in spec.all_params}
     import sys
 
-    cls = type(model)
-    defaults = getattr(sys.modules[cls.__module__], cls.__name__.removesuffix("Model") + "Params", None)
+    # the first class of the model's MRO with a <Name>Params beside it: a subclass
+    # (a renamed lif) takes its parent's parameters
+    defaults = None
+    for cls in type(model).__mro__:
+        module = sys.modules.get(cls.__module__)
+        defaults = getattr(module, cls.__name__.removesuffix("Model") + "Params", None) if module else None
+        if defaults is not None:
+            break
     return {name: value for name, value in (vars(defaults).items() if defaults is not None else ())
             if not name.startswith("_") and not callable(value)}
 
