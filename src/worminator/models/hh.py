@@ -52,16 +52,22 @@ _JIT = dict(cache=True, inline="always", error_model="numpy")
 #: exp(-1.5) and exp(0.5): alpha_n's and beta_h's exponentials from alpha_m's (same v)
 _EXP_M1_5 = math.exp(-1.5)
 _EXP_0_5 = math.exp(0.5)
-#: ln 3: the temperature factor 3 ** y as exp(y ln 3)
-_LN3 = math.log(3.0)
+#: ln 3 / 10: the temperature factor 3 ** ((celsius - 6.3) / 10) as exp((celsius - 6.3) ln 3 / 10)
+_LN3_10 = math.log(3.0) / 10.0
+#: the rate exponents' divisors as multipliers (a multiply is a quarter of a division's latency
+#: on the cell's dependency chain; the product is within an ulp of the quotient)
+_INV_10 = 1.0 / 10.0
+_INV_18 = 1.0 / 18.0
+_INV_80 = 1.0 / 80.0
 
 
 @njit(**_JIT)
-def _vtrap(x, y, e):
-    """x / (exp(x / y) - 1) given e = exp(x / y), with its limit y (1 - x / y / 2) near x = 0
-    (NEURON's hh.mod); branch-free: both computed, one selected."""
-    near = abs(x / y) < 1e-6
-    return pick(near, y * (1.0 - x / y / 2.0), x / (e - 1.0))
+def _scaled_vtrap10(c, x, e):
+    """c * x / (exp(x / 10) - 1) given e = exp(x / 10), with its limit c (10 - x / 2) near
+    x = 0 (NEURON's hh.mod ``vtrap``); c is taken into the numerator (c * x is ready before
+    e, so the chain from e is a subtract and a divide). Branch-free: both computed, one
+    selected."""
+    return pick(abs(x) < 1e-5, c * (10.0 - 0.5 * x), (c * x) / (e - 1.0))
 
 
 @njit(**_JIT)
@@ -72,44 +78,50 @@ def rates(v_mv):
     exp(-(v+35)/10) are exp(-(v+40)/10) times exp(-1.5) and exp(0.5), exp(-(v+65)/20) is
     exp(-(v+65)/80) to the 4th; each within a few ulp of its own exp."""
     x_m = -(v_mv + 40.0)
-    e10 = vexp(x_m / 10.0)
-    e80 = vexp(-(v_mv + 65.0) / 80.0)
+    u = v_mv + 65.0
+    e10 = vexp(x_m * _INV_10)
+    e80 = vexp(u * -_INV_80)
     e80_2 = e80 * e80
-    alpha_m = 0.1 * _vtrap(x_m, 10.0, e10)
-    beta_m = 4.0 * vexp(-(v_mv + 65.0) / 18.0)
+    alpha_m = _scaled_vtrap10(0.1, x_m, e10)
+    beta_m = 4.0 * vexp(u * -_INV_18)
     alpha_h = 0.07 * (e80_2 * e80_2)
     beta_h = 1.0 / (e10 * _EXP_0_5 + 1.0)
-    alpha_n = 0.01 * _vtrap(-(v_mv + 55.0), 10.0, e10 * _EXP_M1_5)
+    alpha_n = _scaled_vtrap10(0.01, -(v_mv + 55.0), e10 * _EXP_M1_5)
     beta_n = 0.125 * e80
     return alpha_m, beta_m, alpha_h, beta_h, alpha_n, beta_n
 
 
 @njit(**_JIT)
-def _gate(x, alpha, beta, q, dt_ms):
-    """Rush-Larsen: the gate's exact solution over dt for rates held at alpha, beta."""
-    rate = q * (alpha + beta)
-    x_inf = alpha / (alpha + beta)
-    return x_inf + (x - x_inf) * vexp(-dt_ms * rate)
+def _gate(x, alpha, beta, minus_dt_q):
+    """Rush-Larsen: the gate's exact solution over dt for rates held at alpha, beta
+    (``minus_dt_q`` = -dt_ms * q, formed once for the three gates, off their chains)."""
+    total = alpha + beta
+    x_inf = alpha / total
+    return x_inf + (x - x_inf) * vexp(minus_dt_q * total)
 
 
 @njit(**_JIT)
 def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius, v_spike_mv, dt_ms):
     """One step of dt_ms: gates exactly at the old v, then v exactly for the new gates.
 
-    Branch-free, every exp a vexp, so that the composed kernel's loop over cells vectorises."""
+    Branch-free, every exp a vexp, so that the composed kernel's loop over cells vectorises.
+    The vectorised loop is bound by the latency of one cell's chain (v -> rates -> gates ->
+    v, three vexp in series), so what depends on parameters only (-dt q, -dt / c_m) is formed
+    off that chain and the products are associated for a short one."""
     # 3 ** ((celsius - 6.3) / 10) as an exp (libm's pow would keep the loop scalar): exactly
     # 1.0 at the classic temperature (vexp(0.0) is 1.0)
-    q = vexp((celsius - 6.3) / 10.0 * _LN3)
+    q = vexp((celsius - 6.3) * _LN3_10)
+    minus_dt_q = -dt_ms * q
     a_m, b_m, a_h, b_h, a_n, b_n = rates(v_mv)
-    m = _gate(m, a_m, b_m, q, dt_ms)
-    h = _gate(h, a_h, b_h, q, dt_ms)
-    n = _gate(n, a_n, b_n, q, dt_ms)
-    g_na_open = g_na * m * m * m * h
+    m = _gate(m, a_m, b_m, minus_dt_q)
+    h = _gate(h, a_h, b_h, minus_dt_q)
+    n = _gate(n, a_n, b_n, minus_dt_q)
+    g_na_open = (g_na * (m * m)) * (m * h)
     n2 = n * n
-    g_k_open = g_k * n2 * n2
+    g_k_open = (g_k * n2) * n2
     g_total = g_na_open + g_k_open + g_l
     v_inf = (g_na_open * e_na_mv + g_k_open * e_k_mv + g_l * e_l_mv + i_in) / g_total
-    v_mv = v_inf + (v_mv - v_inf) * vexp(-dt_ms * g_total / c_m)
+    v_mv = v_inf + (v_mv - v_inf) * vexp((-dt_ms / c_m) * g_total)
     # back below the crossing level: the next upward crossing is an event
     latch = pick(v_mv < v_spike_mv, 0.0, latch)
     return v_mv, m, h, n, latch
@@ -177,7 +189,7 @@ def _guard_kernel_cache() -> None:
     from worminator import kernel_cache
 
     sources = [kernel_cache.module_path(m) for m in ("models.hh", "models.vector_exp")]
-    kernel_cache.refresh([step, rates, _gate, _vtrap], sources, ("hh",), "hh")
+    kernel_cache.refresh([step, rates, _gate, _scaled_vtrap10], sources, ("hh",), "hh")
 
 
 _guard_kernel_cache()

@@ -9,12 +9,13 @@ LLVM: False"), so with ``intel-cmplr-lib-rt`` installed numba still leaves SVML 
 run time, so results could differ between machines.
 
 :func:`vexp` is the classic Cody-Waite reduction (fdlibm's split of ln 2) and Cephes'
-rational form on |r| <= ln(2)/2 (Moshier's coefficients: 6 multiplies, 6 adds and one
-division, 1.65x faster here than a degree-13 Taylor polynomial), with the power of two
+rational form on |r| <= ln(2)/2 (Moshier's coefficients: a handful of multiplies and adds
+and one division, 1.65x faster here than a degree-13 Taylor polynomial; the denominator in
+Estrin's form, for a shorter dependency chain: see :func:`vexp`), with the power of two
 built from the bits of a rounded double, in two factors so that the result under- and
 overflows as IEEE arithmetic does. Only adds, multiplies, integer adds and shifts and
 selects: no FMA contraction and no CPU-dependent path, so the same bits scalar or packed, on
-every x86-64 (and on SSE2, AVX2 or AVX-512 alike). Error: within 2 ulp (1.6 measured) of
+every x86-64 (and on SSE2, AVX2 or AVX-512 alike). Error: within 2 ulp (1.7 measured) of
 the correctly rounded exp on [-745, 709.78] (``tests/models/test_vector_exp.py``); libm's is within 1.
 inf for x > 709.78, +0.0 for x < -745.13, NaN for NaN.
 """
@@ -77,15 +78,22 @@ def pick(typingctx, cond, if_true, if_false):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def vexp(x):
-    """exp(x) for a float64 x, branch-free (see the module docstring)."""
+    """exp(x) for a float64 x, branch-free (see the module docstring).
+
+    Written for a short dependency chain (hh's step runs three vexp in series per cell, and
+    its vectorised cell loop is bound by that latency, not by the number of operations):
+    Q(rr) in Estrin's form, the factor 2 of 2 px / (Q - px) taken into the
+    numerator (px + px: exact, the same quotient)."""
     xc = pick(x < X_MIN, X_MIN, pick(x > X_MAX, X_MAX, x))
     t = xc * LOG2E + SHIFTER  # k = round(x / ln 2) in t's low bits
     kf = t - SHIFTER
     k = _f64_bits(t) - _f64_bits(SHIFTER)
     r = (xc - kf * LN2_HI) - kf * LN2_LO
     rr = r * r
+    rr2 = rr * rr
     px = r * ((P0 * rr + P1) * rr + P2)
-    p = 1.0 + 2.0 * (px / ((((Q0 * rr + Q1) * rr + Q2) * rr + Q3) - px))
+    qx = (Q0 * rr + Q1) * rr2 + (Q2 * rr + Q3)
+    p = 1.0 + (px + px) / (qx - px)
     # 2^k as 2^k1 * 2^k2, both normal for every k of the clamped range (-1075..1024): the
     # first product is exact, the second rounds once (a subnormal or inf as IEEE gives it)
     k1 = k >> 1
