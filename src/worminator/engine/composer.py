@@ -175,6 +175,34 @@ def select(typingctx, cond, if_true, if_false):
     return sig, codegen
 
 
+@nb.njit(cache=True, inline="always")
+def _same_float(a):
+    """Whether every element of ``a`` has a[0]'s bits (so -0.0 and 0.0 differ, NaN never
+    matches): the float64 value read in its place is then the same number."""
+    for k in range(1, a.shape[0]):
+        if not (a[k] == a[0] and np.copysign(1.0, a[k]) == np.copysign(1.0, a[0])):
+            return False
+    return a.shape[0] > 0
+
+
+@nb.njit(cache=True, inline="always")
+def _same_exact(a):
+    """Whether every element of the integer or bool array ``a`` equals a[0]."""
+    for k in range(1, a.shape[0]):
+        if a[k] != a[0]:
+            return False
+    return a.shape[0] > 0
+
+
+@nb.njit(cache=True, inline="always")
+def _first(a):
+    """a[0], or a zero of a's type for an empty array."""
+    z = np.zeros(1, dtype=a.dtype)
+    if a.shape[0] > 0:
+        z[0] = a[0]
+    return z[0]
+
+
 @contextmanager
 def _many_alias_checks():
     """LLVM's vectoriser allowed VECTORIZE_MEMORY_CHECK_THRESHOLD runtime overlap checks (a
@@ -359,13 +387,14 @@ _TEMPLATE = '''\
 import numpy as np
 from numba import njit
 
-# _select, _step, _threshold, _reset (the model's functions) and _electrode_set are set by the
-# composer on this module before it runs.
+# _select, _step, _threshold, _reset (the model's functions), _electrode_set, _same_float,
+# _same_exact and _first are set by the composer on this module before it runs.
 
 # error_model="numpy": a float division by zero gives inf / nan rather than a Python
 # exception (the check per division would keep LLVM from vectorising the cell loops)
 _JIT = dict(cache=True, nogil=True, boundscheck=False, error_model="numpy")
 _U1 = np.uint64(1)  # uint64 + int64 would be float64 in numba
+
 
 
 @njit(**_JIT)
@@ -409,10 +438,14 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
         side[left[k], 0] += 1
     for k in range(right.shape[0]):
         side[right[k], 1] += 1
-    fires = np.zeros(n_cells, dtype=np.bool_)
+    # the fired flags as bytes over whole 64-bit words (the padding stays False): the fired
+    # list is gathered a word at a time, skipping the words of cells that did not fire
+    n_words = (n_cells + 7) // 8
+    fires_w = np.zeros(n_words, dtype=np.uint64)
+    fires = fires_w.view(np.bool_)
     # unsigned cell and edge indices: numba adds a negative-index wraparound (~10 instructions)
     # to every signed index, which was most of a synaptic event's delivery
-    fired_list = np.empty(n_cells, dtype=np.uint64)
+    fired_list = np.empty(n_words * 8, dtype=np.uint64)
     syn = np.zeros(n_cells, dtype=np.float64)
     stim = np.zeros(n_cells, dtype=np.float64)
     mark = np.zeros(n_cells, dtype=np.bool_)
@@ -422,6 +455,9 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
     # instance b's own state in two row buffers: c_ (the state between ticks) and n_ (after
     # integrating); see _integrate for why
 {buffers4}
+    # every per-cell parameter the same (bit for bit) in every cell: the cell loops read
+    # each as one scalar (the same values, so the same numbers) instead of an array per cell
+{uniform_check4}
     for b in range(b_lo, b_hi):
         for i in range(n_cells):
 {load_rows12}
@@ -440,13 +476,20 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                 c_{primary}[clamp_cell[k]] = clamp_val[k]
             # 1-2. couplings (gap junctions, graded), integrate, threshold
 {couple12}
-            for i in range(n_cells):
-{integrate12}
-                fires[i] = fire_i
+            if uniform:
+                for i in range(n_cells):
+{integrate_u16}
+                    fires[i] = fire_i
+            else:
+                for i in range(n_cells):
+{integrate16}
+                    fires[i] = fire_i
             n_fired = 0
-            for i in range(n_cells):  # the fired cells, ascending (branch-free)
-                fired_list[n_fired] = i
-                n_fired += fires[i]
+            for w in range(n_words):  # the fired cells, ascending (branch-free within a word)
+                if fires_w[w] != 0:
+                    for i in range(w * 8, w * 8 + 8):
+                        fired_list[n_fired] = i
+                        n_fired += fires[i]
             # 3. fired cells deliver (ascending), then the electrode set (ascending)
             for k in range(n_fired):
                 j = fired_list[k]
@@ -465,12 +508,20 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                 for e in range(np.uint64(indptr[s]), np.uint64(indptr[s + _U1])):
                     stim[np.uint64(post[e])] += weight[e]
             # 3-4. arrival, reset, refractory period
-            for i in range(n_cells):
-                amt = syn[i] + stim[i]
-                syn[i] = 0.0
-                stim[i] = 0.0
-                fire_i = fires[i]
-{apply16}
+            if uniform:
+                for i in range(n_cells):
+                    amt = syn[i] + stim[i]
+                    syn[i] = 0.0
+                    stim[i] = 0.0
+                    fire_i = fires[i]
+{apply_u20}
+            else:
+                for i in range(n_cells):
+                    amt = syn[i] + stim[i]
+                    syn[i] = 0.0
+                    stim[i] = 0.0
+                    fire_i = fires[i]
+{apply20}
             for k in range(clamp_ptr[t], clamp_ptr[t + 1]):
                 c_{primary}[clamp_cell[k]] = clamp_val[k]
             n_left = 0
@@ -491,6 +542,37 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
 '''
 
 
+#: per-cell parameters that are integer or bool arrays (the rest are float64)
+_EXACT_PARAMS = frozenset({"can_fire", "refractory_ticks", "delay_ticks"})
+#: the parameters that are CSR arrays over edges, not one value per cell
+_EDGE_PARAMS = frozenset({"gap_ptr", "gap_pre", "gap_w", "grd_ptr", "grd_pre", "grd_w"})
+
+
+def _cell_params(spec: ModelSpec) -> tuple[str, ...]:
+    """The per-cell parameter arrays of the kernels' signature (one value per cell)."""
+    return tuple(n for n in _names(spec)[1] if n not in _EDGE_PARAMS)
+
+
+def _scalar_params(text: str, names: tuple[str, ...]) -> str:
+    """``text`` (a cell loop's body, cell ``i``) with every ``P_name[i]`` of the per-cell
+    parameters ``names`` read as the scalar ``p_name`` (the run's value of every cell)."""
+    import re
+
+    pattern = re.compile(r"\bP_(" + "|".join(map(re.escape, names)) + r")\[i\]")
+    return pattern.sub(lambda m: "p_" + m.group(1), text)
+
+
+def _uniform_check(spec: ModelSpec) -> str:
+    """Kernel prologue: ``uniform`` (every per-cell parameter the same bits in every cell)
+    and the scalars ``p_name`` the uniform loops read."""
+    names = _cell_params(spec)
+    lines = ["uniform = True"]
+    for n in names:
+        check = "_same_exact" if n in _EXACT_PARAMS else "_same_float"
+        lines += [f"uniform = uniform and {check}(P_{n})", f"p_{n} = _first(P_{n})"]
+    return "\n".join(lines)
+
+
 def generate_source(spec: ModelSpec) -> str:
     """The kernels' Python source for ``spec`` (see the module docstring)."""
     state, params = _names(spec)
@@ -501,6 +583,7 @@ def generate_source(spec: ModelSpec) -> str:
     load_rows = "\n".join(f"c_{n}[i] = S_{n}[b, i]" for n in rows)
     store_rows = "\n".join(f"S_{n}[b, i] = c_{n}[i]" for n in rows)
     f_integrate, f_apply = _integrate(spec, _in_row, _in_next), _apply(spec, _in_next, _in_row)
+    cells = _cell_params(spec)
     f_couple, readout = _couple(spec, _in_row), _readout(spec, _in_row)
     if spec.readout is None:
         readout_cell = "out[b, c] = 0.0"
@@ -508,13 +591,19 @@ def generate_source(spec: ModelSpec) -> str:
         cargs = ", ".join([f"S_{s.name}[b, c]" for s in spec.state] + [f"P_{q.name}[c]" for q in spec.params] +
                           ["dt_ms"])
         readout_cell = f"out[b, c] = _readout({cargs})"
+
+    def ind(text, n):
+        return textwrap.indent(text, " " * n)
+
     return _TEMPLATE.format(
-        couple8=textwrap.indent(couple, " " * 8), couple12=textwrap.indent(f_couple, " " * 12),
-        readout12=textwrap.indent(readout, " " * 12), readout_cell12=textwrap.indent(readout_cell, " " * 12),
-        name=spec.name, sig=sig, primary=spec.primary, buffers4=textwrap.indent(buffers, " " * 4),
-        load_rows12=textwrap.indent(load_rows, " " * 12), store_rows12=textwrap.indent(store_rows, " " * 12),
-        integrate8=textwrap.indent(integrate, " " * 12), integrate12=textwrap.indent(f_integrate, " " * 16),
-        apply8=textwrap.indent(apply, " " * 12), apply16=textwrap.indent(f_apply, " " * 16),
+        couple8=ind(couple, 8), couple12=ind(f_couple, 12),
+        readout12=ind(readout, 12), readout_cell12=ind(readout_cell, 12),
+        name=spec.name, sig=sig, primary=spec.primary, buffers4=ind(buffers, 4),
+        load_rows12=ind(load_rows, 12), store_rows12=ind(store_rows, 12),
+        integrate8=ind(integrate, 12), apply8=ind(apply, 12),
+        uniform_check4=ind(_uniform_check(spec), 4),
+        integrate16=ind(f_integrate, 20), integrate_u16=ind(_scalar_params(f_integrate, cells), 20),
+        apply20=ind(f_apply, 20), apply_u20=ind(_scalar_params(f_apply, cells), 20),
     )
 
 
@@ -547,7 +636,8 @@ def compose(spec: ModelSpec) -> ComposedKernels:
 
     fns = spec.functions()
     attrs = {"_select": select, "_step": fns["step"], "_threshold": fns.get("threshold"), "_reset": fns.get("reset"),
-             "_readout": fns.get("readout"), "_electrode_set": electrode_set}
+             "_readout": fns.get("readout"), "_electrode_set": electrode_set, "_same_float": _same_float,
+             "_same_exact": _same_exact, "_first": _first}
     path = cache_dir() / f"{safe}.py"
     module = import_source(path, source, f"_worminator_composed_{safe}", attrs)
     for name in ("run_range", "phase_fire", "phase_update", "phase_readout"):
