@@ -24,9 +24,13 @@ Agreement, bounds stated before measuring:
   step or one step apart (HH_TIME_BOUND_STEPS); the first cell's v trace (instance 0) within
   HH_V_RMS_BOUND_MV RMS. Stated before the run that checks them; a ratio is printed only
   where all hold.
-- NEURON (``neuron`` on PyPI, its built-in ``hh`` mechanism, fixed dt = ours, backward Euler):
-  one cell, a 10 uA/cm2 step for 100 ms from rest: every spike time within
-  NEURON_SPIKE_BOUND_MS of ours, same number of spikes.
+- NEURON (``neuron`` on PyPI, its built-in ``hh`` mechanism, fixed dt): one cell, a
+  10 uA/cm2 step for 100 ms from rest; same number of spikes and every spike time within
+  NEURON_SPIKE_BOUND_MS, like with like (``neuron_check``): ours at dt against the converged
+  solution (NEURON's Crank-Nicolson with exact rates at dt / 64), and ours against NEURON's
+  backward Euler and Crank-Nicolson at dt / 8 (exact rates). NEURON's default at dt
+  (backward Euler, rate tables) is itself 0.32 ms off the converged solution there (its
+  first-order error; ours: 0.04 ms), so ours against it is printed, not checked.
 
 Timing as lif_vs_brian2.py: our whole ``Simulation.run`` after a warm-up call; Brian2's
 runtime cython mode (``net.run`` from a stored state) and cpp_standalone (its own measurement
@@ -336,15 +340,15 @@ def agree(model, ours, theirs, our_trace, their_trace):
 
 
 # -- NEURON, hh second opinion ----------------------------------------------------------------
-def neuron_check(dt_ms=0.025, amp_ua_cm2=10.0, t_ms=100.0, secondorder=0):
-    """Spike times (ms) of one cell under a step, NEURON's hh vs ours: (ok, text).
-    secondorder: NEURON's scheme (0 backward Euler, its default; 2 Crank-Nicolson)."""
-    try:
-        from neuron import h
-    except ImportError:
-        return None, "NEURON not installed (pip install neuron into .venv-bench)"
-    from worminator.connectome.types import Connectome
-    from worminator.engine import Simulation, compile_network
+#: the converged solution: NEURON's Crank-Nicolson with its exact rates at dt / NEURON_FINE_DT_DIV ** 2
+NEURON_FINE_DT_DIV = 8
+
+
+def _neuron_spikes(dt_ms, secondorder, use_table, amp_ua_cm2, t_ms):
+    """Spike times (ms) of NEURON's built-in hh, one cell under a step current from rest.
+    secondorder: 0 backward Euler (NEURON's default), 2 Crank-Nicolson; use_table: NEURON's
+    default rate tables (hh.mod's TABLE, 1 mV apart, interpolated) or its exact rates."""
+    from neuron import h
 
     h.load_file("stdrun.hoc")
     soma = h.Section(name="soma")
@@ -361,20 +365,78 @@ def neuron_check(dt_ms=0.025, amp_ua_cm2=10.0, t_ms=100.0, secondorder=0):
     nc = h.NetCon(seg._ref_v, None, sec=soma)
     nc.threshold = 0.0
     nc.record(times)
+    h.usetable_hh = 1 if use_table else 0
     h.dt, h.celsius, h.secondorder = dt_ms, 6.3, secondorder
     h.finitialize(-65.0)
     h.continuerun(t_ms)
-    theirs = np.asarray(times)
+    return np.asarray(times)
+
+
+def _our_spikes(dt_ms, amp_ua_cm2, t_ms):
+    from worminator.connectome.types import Connectome
+    from worminator.engine import Simulation, compile_network
+
     none = np.zeros(0, np.int64)
     net = compile_network(Connectome(["c0"], none, none, np.zeros(0)), "hh", readout=None, dt_s=dt_ms * 1e-3)
     sim = Simulation(net, 1)
     sim.stimulate("c0", mode="inject", value=amp_ua_cm2, ticks=[0])
-    ours = (np.flatnonzero(sim.run(round(t_ms / dt_ms)).fired[:, 0, 0]) + 1) * dt_ms
-    ok = ours.size == theirs.size and bool(np.all(np.abs(ours - theirs) <= NEURON_SPIKE_BOUND_MS))
-    err = float(np.max(np.abs(ours - theirs))) if ours.size == theirs.size and ours.size else float("nan")
-    return ok, (f"NEURON {h.nrnversion(5)} hh (secondorder={secondorder}), one cell, {amp_ua_cm2:g} uA/cm2 for {t_ms:g} ms at dt {dt_ms} ms: "
-                f"{theirs.size} vs {ours.size} spikes, max spike-time error {err:.3g} ms "
-                f"(bound {NEURON_SPIKE_BOUND_MS} ms): {'within' if ok else 'OUTSIDE'}")
+    return (np.flatnonzero(sim.run(round(t_ms / dt_ms)).fired[:, 0, 0]) + 1) * dt_ms
+
+
+def _max_error_ms(a, b):
+    return float(np.max(np.abs(a - b))) if a.size == b.size and a.size else float("nan")
+
+
+def neuron_check(dt_ms=0.025, amp_ua_cm2=10.0, t_ms=100.0):
+    """NEURON's hh vs ours, one cell under a step: [(ok or None, text), ...]; ok None: a
+    figure printed for the record, not a check.
+
+    Like with like: ours (Rush-Larsen gates, exponential-Euler v) and NEURON's two fixed-step
+    schemes (secondorder=0: backward Euler, its default; 2: Crank-Nicolson) are different
+    discretisations of the same equations, each with its own O(dt) or O(dt^2) error, and
+    NEURON by default interpolates its rates in tables 1 mV apart (``usetable_hh``). So the
+    checks (every spike within NEURON_SPIKE_BOUND_MS, same count) compare each scheme at
+    dt with the converged solution (NEURON, Crank-Nicolson, exact rates, dt / 64), and ours
+    with NEURON at dt / 8 where both schemes converge; ours against NEURON's default at dt,
+    where the difference is mostly backward Euler's own error, is printed beside them."""
+    try:
+        import neuron  # noqa: F401
+    except ImportError:
+        return [(None, "NEURON not installed (pip install neuron into .venv-bench)")]
+    from neuron import h
+
+    fine = dt_ms / NEURON_FINE_DT_DIV
+    ref = _neuron_spikes(fine / NEURON_FINE_DT_DIV, 2, False, amp_ua_cm2, t_ms)
+    ours, ours_fine = _our_spikes(dt_ms, amp_ua_cm2, t_ms), _our_spikes(fine, amp_ua_cm2, t_ms)
+    head = f"NEURON {h.nrnversion(5)} hh, one cell, {amp_ua_cm2:g} uA/cm2 for {t_ms:g} ms"
+
+    def check(a, b, what, note=None):
+        """(ok, text) of a check; with ``note``, (None, text): a figure for the record."""
+        err = _max_error_ms(a, b)
+        ok = a.size == b.size and bool(np.all(np.abs(a - b) <= NEURON_SPIKE_BOUND_MS))
+        verdict = ("within" if ok else "OUTSIDE") if note is None else note
+        bound = f" (bound {NEURON_SPIKE_BOUND_MS} ms)" if note is None else ""
+        return (ok if note is None else None,
+                f"{head}: {what}: {b.size} vs {a.size} spikes, max spike-time difference {err:.3g} ms{bound}: "
+                f"{verdict}")
+
+    conv = f"the converged solution (NEURON Crank-Nicolson, exact rates, dt {fine / NEURON_FINE_DT_DIV:g} ms)"
+    out = [check(ours, ref, f"ours at dt {dt_ms} ms vs {conv}")]
+    for order, name in ((0, "backward Euler"), (2, "Crank-Nicolson")):
+        for table in (True, False):
+            rates = "rate tables (its default)" if table else "exact rates"
+            theirs = _neuron_spikes(dt_ms, order, table, amp_ua_cm2, t_ms)
+            out.append(check(theirs, ref, f"NEURON {name} (secondorder={order}), {rates}, dt {dt_ms} ms vs "
+                                          f"{conv}", note="NEURON's own error at this dt, for the record"))
+            if order == 0 and table:
+                out.append(check(ours, theirs, f"ours vs NEURON's default (backward Euler, rate tables) at dt "
+                                               f"{dt_ms} ms", note="not a check: mostly backward Euler's own error "
+                                                                   "at this dt (the line above)"))
+    for order, name in ((0, "backward Euler"), (2, "Crank-Nicolson")):
+        theirs = _neuron_spikes(fine, order, False, amp_ua_cm2, t_ms)
+        out.append(check(ours_fine, theirs, f"ours vs NEURON {name} (secondorder={order}), exact rates, both at dt "
+                                            f"{fine:g} ms"))
+    return out
 
 
 def main(argv=None) -> int:
@@ -414,9 +476,9 @@ def main(argv=None) -> int:
     workroot = Path(tempfile.mkdtemp(prefix="wm-models-"))
     try:
         if "hh" in args.models:
-            # the bound is for NEURON's default scheme; Crank-Nicolson printed beside it
-            for order in (0, 2):
-                ok, text = neuron_check(secondorder=order)
+            # like with like: each scheme against the converged solution, and both converged
+            # (neuron_check's docstring); ours vs NEURON's default at dt printed, not checked
+            for ok, text in neuron_check():
                 print(f"# {text}")
                 results.append({"neuron_check": text, "ok": ok})
         for model in args.models:
