@@ -83,7 +83,7 @@ def vexp(x):
     Written for a short dependency chain (hh's step runs three vexp in series per cell, and
     its vectorised cell loop is bound by that latency, not by the number of operations):
     Q(rr) in Estrin's form, the factor 2 of 2 px / (Q - px) taken into the
-    numerator (px + px: exact, the same quotient)."""
+    numerator (px + px: exact, the same quotient), and the first power of two too."""
     xc = pick(x < X_MIN, X_MIN, pick(x > X_MAX, X_MAX, x))
     t = xc * LOG2E + SHIFTER  # k = round(x / ln 2) in t's low bits
     kf = t - SHIFTER
@@ -93,10 +93,12 @@ def vexp(x):
     rr2 = rr * rr
     px = r * ((P0 * rr + P1) * rr + P2)
     qx = (Q0 * rr + Q1) * rr2 + (Q2 * rr + Q3)
-    p = 1.0 + (px + px) / (qx - px)
     # 2^k as 2^k1 * 2^k2, both normal for every k of the clamped range (-1075..1024): the
-    # first product is exact, the second rounds once (a subnormal or inf as IEEE gives it)
+    # first product is exact, the second rounds once (a subnormal or inf as IEEE gives it).
+    # s1 (1 + 2 px / d) as s1 + (s1 2 px) / d: the same bits (a power of two scales exactly,
+    # the quotient included), with s1's multiply off the chain that ends in the division
     k1 = k >> 1
-    y = (p * _bits_f64((k1 + 1023) << 52)) * _bits_f64((k - k1 + 1023) << 52)
+    s1 = _bits_f64((k1 + 1023) << 52)
+    y = (s1 + (s1 * (px + px)) / (qx - px)) * _bits_f64((k - k1 + 1023) << 52)
     y = pick(x > X_MAX, float("inf"), y)
     return pick(x < X_MIN, 0.0, y)
