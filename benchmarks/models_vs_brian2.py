@@ -160,8 +160,10 @@ def build_hh(b2, network, n_instances, events, dt_s, record):
     r = rates.py_func(V_REST_MV)
     group.v = V_REST_MV
     group.m, group.h, group.n = (r[2 * k] / (r[2 * k] + r[2 * k + 1]) for k in range(3))
-    # composer's conductance input, then models/hh.py step, statement by statement
-    # (vtrap's branch at |x / y| < 1e-6 left out: there the plain quotient is within 1e-8)
+    # composer's conductance input, then models/hh.py's scheme in its textbook form (hh.py
+    # forms the same quantities with its operations associated for a short dependency chain
+    # and libm's exp as vexp: each within a few ulp of these; vtrap's branch at |x / y| < 1e-6
+    # left out: there the plain quotient is within 1e-8)
     code = """
     i_in = i_ext + g_syn * (e_rev_mv - v) + g_inh * (e_rev_inh_mv - v)
     g_syn = g_syn * syn_decay
