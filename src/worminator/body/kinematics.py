@@ -451,20 +451,7 @@ def _toward(v0, target, accel, h):
 @njit(cache=True)
 def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles, segments,
           gap_lb, ramp_tol, slide_mu):
-    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd): see
-    :func:`drive_shadowed`, whose shadow pose it drops. Returns (x, y, th, ch, sh, v, w,
-    contact, gap_lb); th is not wrapped."""
-    x, y, th, ch, sh, v, w, contact, gap_lb, _xs, _ys = drive_shadowed(
-        x, y, 0.0, 0.0, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles, segments,
-        gap_lb, ramp_tol, slide_mu)
-    return x, y, th, ch, sh, v, w, contact, gap_lb
-
-
-@njit(cache=True)
-def drive_shadowed(x, y, xs, ys, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles,
-                   segments, gap_lb, ramp_tol, slide_mu):
-    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd), and move a
-    shadow position (xs, ys) by the same increments while no wall is met.
+    """Drive one robot for ``duration`` s toward the command (v_cmd, w_cmd).
 
     Scalars in and out: pose (x, y, th) with (ch, sh) = (cos th, sin th), carried by exact
     rotations so no libm call is needed per piece (callers keep the pair with the heading);
@@ -478,102 +465,177 @@ def drive_shadowed(x, y, xs, ys, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax,
     Under ``stop``, once a wall stops the robot it stays stopped (v = 0) for the rest of
     this call; under ``slide`` the rest of each piece that meets a wall slides along it and
     v keeps following the command (the wheels' speed). The heading keeps following omega
-    in both. Returns (x, y, th, ch, sh, v, w, contact, gap_lb, xs, ys); th is not wrapped.
-
-    The shadow is the wheel odometry's position when the odometry's heading and velocity
-    equal the body's (as they do until a wall first stops the robot): the wall-free drive
-    from that state adds exactly these increments (dx, dy) in the same order, so while
-    ``contact`` is False (xs, ys) is bit for bit what driving the odometry separately
-    gives, for one addition per sub-step instead of a second drive. Once a wall is met
-    the shadow is not meaningful (callers drive the odometry on its own then).
+    in both. Returns (x, y, th, ch, sh, v, w, contact, gap_lb); th is not wrapped.
     """
     vc = min(max(v_cmd, -vmax), vmax)
     wc = min(max(w_cmd, -wmax), wmax)
-    contact = False
-    t_left = duration
-    # Sub-step lengths for the three ramp kinds, from |v| <= v_bound, |omega| <= w_bound
-    # (ramps are monotonic). Only a call that starts off its command can ramp (a contact
-    # sets v to its new target, 0), so the cube roots are taken here, once, and only then:
-    # computed lazily inside the loop, LLVM speculates the pure cbrt calls into the common
-    # constant-velocity path, which then costs twice as much.
-    h_both = np.inf
-    h_turn = np.inf
-    h_line = np.inf
-    if not (v == vc and w == wc):
-        v_bound = max(abs(v), abs(vc))
-        w_bound = max(abs(w), abs(wc))
-        h_both = _ramp_step(v_bound * aw + w_bound * av, ramp_tol)
-        h_turn = _ramp_step(v_bound * aw, ramp_tol)
-        h_line = _ramp_step(w_bound * av, ramp_tol)
+    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw, ramp_tol)
+    return _drive_rest(x, y, th, ch, sh, v, w, vc, wc, duration, False, h_both, h_turn, h_line, av, aw, radius,
+                       circles, segments, gap_lb, slide_mu)
+
+
+@njit(cache=True, inline="always")
+def _ramp_steps(v, w, vc, wc, av, aw, ramp_tol):
+    """(h_both, h_turn, h_line): the sub-step lengths for the three ramp kinds of a drive
+    from (v, w) toward (vc, wc), from |v| <= v_bound, |omega| <= w_bound (ramps are
+    monotonic). Only a call that starts off its command can ramp (a contact sets v to its
+    new target, 0), so the cube roots are taken once per call, and only then: computed
+    lazily inside the loop, LLVM speculates the pure cbrt calls into the common
+    constant-velocity path, which then costs twice as much."""
+    if v == vc and w == wc:
+        return np.inf, np.inf, np.inf
+    v_bound = max(abs(v), abs(vc))
+    w_bound = max(abs(w), abs(wc))
+    return (_ramp_step(v_bound * aw + w_bound * av, ramp_tol), _ramp_step(v_bound * aw, ramp_tol),
+            _ramp_step(w_bound * av, ramp_tol))
+
+
+@njit(cache=True, inline="always")
+def _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line):
+    """The next sub-step of a drive: (h, v, v1, w1, vm, wm): its length, the velocity at
+    its start (set to the command where that is reached), at its end, and the mean it is
+    driven at. The same numbers for the body and for the odometry while they share their
+    velocity and command (:func:`drive_pair`)."""
+    h = t_left
+    if v == vc and w == wc:
+        v1 = v  # the common case: at the command, one exact arc
+        w1 = w
+    else:
+        tv = abs(vc - v) / av
+        tw = abs(wc - w) / aw
+        if tv == 0.0:
+            v = vc  # reached, or an instant change (infinite acceleration)
+        if tw == 0.0:
+            w = wc
+        # Sub-step error of a mean-velocity arc: (|v| alpha + a |omega|) h^3 / 12; pure
+        # rotation and straight ramps are exact in one piece (their h_* are inf).
+        if tv > 0.0 and tw > 0.0:
+            h = min(h, tv, tw, h_both)
+        elif tw > 0.0:
+            h = min(h, tw, h_turn)
+        elif tv > 0.0:
+            h = min(h, tv, h_line)
+        v1 = _toward(v, vc, av, h)
+        w1 = _toward(w, wc, aw, h)
+    vm = 0.5 * (v + v1)
+    wm = 0.5 * (w + w1)
+    if vm != 0.0 and abs(wm) * h > _HALF_PI:
+        # keep each swept arc under a quarter turn (the contact parametrisation's range)
+        h = _HALF_PI / abs(wm)
+        v1 = _toward(v, vc, av, h)
+        w1 = _toward(w, wc, aw, h)
+        vm = 0.5 * (v + v1)
+        wm = 0.5 * (w + w1)
+    return h, v, w, v1, w1, vm, wm
+
+
+@njit(cache=True, inline="always")
+def _walled_step(x, y, th, ch, sh, vm, wm, h, dx, dy, radius, circles, segments, gap_lb, slide_mu):
+    """The body's translation over one sub-step (the arc (dx, dy) at (vm, wm) for h s)
+    against the walls: (x, y, hit, gap_lb). No contact test while the path is shorter than
+    the gap's lower bound; on a hit, ``stop`` moves to the stop point and ``slide`` slides
+    the rest of the sub-step along the wall."""
+    hit = False
+    travel = abs(vm) * h
+    if travel > MIN_TRAVEL_M:
+        if travel + 2.0 * CONTACT_GAP_M < gap_lb:
+            x += dx
+            y += dy
+            gap_lb -= travel
+        else:
+            t_stop, hit = sweep(x, y, th, vm, wm, h, radius, circles, segments)
+            if hit:
+                if slide_mu < 0.0:
+                    if t_stop > 0.0:
+                        dx1, dy1, _c, _s = arc_step(vm, wm, t_stop, ch, sh)
+                        x += dx1
+                        y += dy1
+                else:
+                    dx1, dy1, cc, sc = arc_step(vm, wm, t_stop, ch, sh)
+                    x, y = slide_along(x + dx1, y + dy1, cc, sc, vm, wm, h - t_stop, radius, circles, segments,
+                                       slide_mu)
+            else:
+                x += dx
+                y += dy
+            gap_lb = distance_to_walls(x, y, circles, segments) - radius
+    return x, y, hit, gap_lb
+
+
+@njit(cache=True)
+def _drive_rest(x, y, th, ch, sh, v, w, vc, wc, t_left, contact, h_both, h_turn, h_line, av, aw, radius, circles,
+                segments, gap_lb, slide_mu):
+    """The rest (t_left s) of a drive toward the clipped command (vc, wc), from a state
+    where ``contact`` says whether a wall has stopped the robot in this call already (see
+    :func:`drive`; h_*: :func:`_ramp_steps` of the call's start). An arena without walls
+    (empty circles and segments, gap_lb = inf) is the wheel odometry's drive."""
     while t_left > 0.0:
         if contact and slide_mu < 0.0:
             vc = 0.0  # stopped by a wall: only turning until the end of the step
-        h = t_left
-        if v == vc and w == wc:
-            v1 = v  # the common case: at the command, one exact arc
-            w1 = w
-        else:
-            tv = abs(vc - v) / av
-            tw = abs(wc - w) / aw
-            if tv == 0.0:
-                v = vc  # reached, or an instant change (infinite acceleration)
-            if tw == 0.0:
-                w = wc
-            # Sub-step error of a mean-velocity arc: (|v| alpha + a |omega|) h^3 / 12; pure
-            # rotation and straight ramps are exact in one piece (their h_* are inf).
-            if tv > 0.0 and tw > 0.0:
-                h = min(h, tv, tw, h_both)
-            elif tw > 0.0:
-                h = min(h, tw, h_turn)
-            elif tv > 0.0:
-                h = min(h, tv, h_line)
-            v1 = _toward(v, vc, av, h)
-            w1 = _toward(w, wc, aw, h)
-        vm = 0.5 * (v + v1)
-        wm = 0.5 * (w + w1)
-        if vm != 0.0 and abs(wm) * h > _HALF_PI:
-            # keep each swept arc under a quarter turn (the contact parametrisation's range)
-            h = _HALF_PI / abs(wm)
-            v1 = _toward(v, vc, av, h)
-            w1 = _toward(w, wc, aw, h)
-            vm = 0.5 * (v + v1)
-            wm = 0.5 * (w + w1)
-        travel = abs(vm) * h
+        h, v, w, v1, w1, vm, wm = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line)
         dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
-        if travel > MIN_TRAVEL_M:
-            if travel + 2.0 * CONTACT_GAP_M < gap_lb:
-                x += dx
-                y += dy
-                xs += dx
-                ys += dy
-                gap_lb -= travel
-            else:
-                t_stop, hit = sweep(x, y, th, vm, wm, h, radius, circles, segments)
-                if hit:
-                    contact = True
-                    if slide_mu < 0.0:
-                        v1 = 0.0
-                        if t_stop > 0.0:
-                            dx, dy, _c, _s = arc_step(vm, wm, t_stop, ch, sh)
-                            x += dx
-                            y += dy
-                    else:
-                        dx, dy, cc, sc = arc_step(vm, wm, t_stop, ch, sh)
-                        x, y = slide_along(x + dx, y + dy, cc, sc, vm, wm, h - t_stop, radius, circles, segments,
-                                           slide_mu)
-                else:
-                    x += dx
-                    y += dy
-                    xs += dx
-                    ys += dy
-                gap_lb = distance_to_walls(x, y, circles, segments) - radius
+        x, y, hit, gap_lb = _walled_step(x, y, th, ch, sh, vm, wm, h, dx, dy, radius, circles, segments, gap_lb,
+                                         slide_mu)
+        if hit:
+            contact = True
+            if slide_mu < 0.0:
+                v1 = 0.0
         th += wm * h
         ch = ch1
         sh = sh1
         v = v1
         w = w1
         t_left -= h
-    return x, y, th, ch, sh, v, w, contact, gap_lb, xs, ys
+    return x, y, th, ch, sh, v, w, contact, gap_lb
+
+
+@njit(cache=True)
+def drive_pair(x, y, th, ch, sh, v, w, xo, yo, tho, cho, sho, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius,
+               circles, segments, gap_lb, ramp_tol, slide_mu):
+    """The body's :func:`drive` and the wheel odometry's (the same drive without walls,
+    from the odometry's pose (xo, yo, tho) with (cho, sho) its cos and sin) in one, for
+    an odometry whose velocity is the body's (v, w): until a wall first meets the body,
+    both take the same sub-steps at the same velocities (the schedule depends only on the
+    velocity, the command and the time left), so each sub-step's ramp and half-turn are
+    computed once and only the two headings' rotations differ; after a contact each goes
+    on alone. Bit for bit the two separate drives (the same operations on the same
+    values), for about the cost of one. Returns the body's (x, y, th, ch, sh, v, w,
+    contact, gap_lb) and the odometry's (xo, yo, tho, cho, sho, v, w)."""
+    vc = min(max(v_cmd, -vmax), vmax)
+    wc = min(max(w_cmd, -wmax), wmax)
+    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw, ramp_tol)
+    t_left = duration
+    contact = False
+    while t_left > 0.0:
+        h, v, w, v1, w1, vm, wm = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line)
+        dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
+        dxo, dyo, cho1, sho1 = arc_step(vm, wm, h, cho, sho)
+        if abs(vm) * h > MIN_TRAVEL_M:
+            xo += dxo
+            yo += dyo
+        x, y, contact, gap_lb = _walled_step(x, y, th, ch, sh, vm, wm, h, dx, dy, radius, circles, segments,
+                                             gap_lb, slide_mu)
+        th += wm * h
+        ch = ch1
+        sh = sh1
+        tho += wm * h
+        cho = cho1
+        sho = sho1
+        t_left -= h
+        w = w1
+        if contact:
+            # the wall parts them: each drives the rest of the call on its own
+            vo = v1
+            if slide_mu < 0.0:
+                v1 = 0.0
+            x, y, th, ch, sh, v, w, contact, gap_lb = _drive_rest(
+                x, y, th, ch, sh, v1, w1, vc, wc, t_left, True, h_both, h_turn, h_line, av, aw, radius, circles,
+                segments, gap_lb, slide_mu)
+            xo, yo, tho, cho, sho, vo, wo, _c, _g = _drive_rest(
+                xo, yo, tho, cho, sho, vo, w1, vc, wc, t_left, False, h_both, h_turn, h_line, av, aw, radius,
+                circles[:0], segments[:0], np.inf, slide_mu)
+            return x, y, th, ch, sh, v, w, True, gap_lb, xo, yo, tho, cho, sho, vo, wo
+        v = v1
+    return x, y, th, ch, sh, v, w, False, gap_lb, xo, yo, tho, cho, sho, v, w
 
 
 @njit(cache=True, inline="always")
@@ -701,7 +763,7 @@ __all__ = [
     "arc_displacement",
     "arc_step",
     "drive",
-    "drive_shadowed",
+    "drive_pair",
     "integrate",
     "limits_array",
     "slide_along",

@@ -58,6 +58,7 @@ import numpy as np
 from numba import njit
 
 from worminator.body.arena import Arena, load_arena
+from worminator.body.inputs import act_inputs, bool_mask, pose_component
 from worminator.body.kinematics import MIN_PLACEMENT_GAP_M, arc_step, store_pose
 from worminator.body.motor_map import (
     KIND_LAW,
@@ -562,10 +563,10 @@ class MujocoWorld:
         at rest (their bodies' and wheels' velocities are zeroed; programs are kept).
         ConfigError if a robot would overlap a wall."""
         n = self.n_robots
-        m = np.ones(n, np.bool_) if mask is None else _mask(mask, n)
-        x = np.where(m, _broadcast(x_m, n, "x_m"), self.x_m)
-        y = np.where(m, _broadcast(y_m, n, "y_m"), self.y_m)
-        h = np.where(m, _broadcast(heading_rad, n, "heading_rad"), self.heading_rad)
+        m = np.ones(n, np.bool_) if mask is None else bool_mask(mask, n)
+        x = np.where(m, pose_component(x_m, n, "x_m"), self.x_m)
+        y = np.where(m, pose_component(y_m, n, "y_m"), self.y_m)
+        h = np.where(m, pose_component(heading_rad, n, "heading_rad"), self.heading_rad)
         self.arena.check_placement(x, y, self.robot.radius_m, MIN_PLACEMENT_GAP_M)
         qpos = self.data.qpos
         rows = np.flatnonzero(m)
@@ -652,7 +653,7 @@ class MujocoWorld:
         """Scan (MuJoCo rays, the sensor map's beams only) and apply the sensor map for
         robots in ``mask`` (default all). Returns ``self.outcome`` as World.sense does."""
         n = self.n_robots
-        m = self._all if mask is None else _mask(mask, n)
+        m = self._all if mask is None else bool_mask(mask, n)
         c = self._compiled
         mx, my = self.robot.scanner_mount_m
         ch = np.cos(self.heading_rad)
@@ -681,30 +682,13 @@ class MujocoWorld:
     def act(self, left=None, right=None, ticked=None, dt_s: float | None = None, pause=None) -> None:
         """Start motor programs for robots whose brain ticked, then advance ``dt_s`` of
         MuJoCo steps; arguments as for World.act."""
-        n = self.n_robots
-        dt = self._period_s if dt_s is None else float(dt_s)
-        if not 0.0 <= dt < math.inf:
-            raise ConfigError(f"dt_s must be finite and >= 0, got {dt_s!r}")
-        if left is None or right is None:
-            if left is not None or right is not None:
-                raise ConfigError("act: give both left and right, or neither")
-            lf = rt = self._zeros
-            tk = self._none
-        else:
-            lf = _numbers(left, n, "left")
-            rt = _numbers(right, n, "right")
-            tk = ~self._busy if ticked is None else _mask(ticked, n)
-        if pause is None:
-            pz = self._none
-            from_outcome = True
-        else:
-            pz = _mask(pause, n)
-            from_outcome = False
+        lf, rt, tk, pz, from_outcome, dt = act_inputs(left, right, ticked, dt_s, pause, self.n_robots, self._period_s,
+                                                      self._busy, self._zeros, self._none)
         e = self.motor
         self._start_programs(lf, rt, tk, pz, from_outcome, e.kind, e.params, float(self.robot.linear_noise_fraction),
                        float(self.robot.angular_noise_fraction), self.outcome, self.pause_outcome, self.streams, e.prog)
         n_steps = self.steps_for(dt)
-        ctrl = np.empty((n_steps, 2 * n))
+        ctrl = np.empty((n_steps, 2 * self.n_robots))
         vmax, wmax, av, aw = self._limits
         wheel_controls(e.prog, n_steps, self.timestep_s, vmax, wmax, av, aw, self.robot.wheel_separation_m / 2,
                        self.robot.wheel_radius_m, self._cmd_v, self._cmd_w, ctrl)
@@ -746,35 +730,6 @@ def _readings(true, z, range_min, range_max, sd_m, sd_frac, out):
     for i in range(true.shape[0]):
         for j in range(true.shape[1]):
             out[i, j] = rep117_reading(true[i, j], z[i, j], range_min, range_max, sd_m, sd_frac)
-
-
-def _broadcast(a, n: int, what: str) -> np.ndarray:
-    arr = np.asarray(a, np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ConfigError(f"{what} must be finite")
-    return np.ascontiguousarray(arr)
-
-
-def _numbers(a, n: int, what: str) -> np.ndarray:
-    arr = np.asarray(a, np.float64)
-    if arr.ndim == 0:
-        return np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
-    return np.ascontiguousarray(arr)
-
-
-def _mask(a, n: int) -> np.ndarray:
-    arr = np.asarray(a)
-    if arr.ndim == 0:
-        return np.full(n, bool(arr), np.bool_)
-    if arr.shape != (n,):
-        raise ConfigError(f"mask must be shape ({n},), got {arr.shape}")
-    return np.ascontiguousarray(arr, np.bool_)
 
 
 __all__ = ["MujocoWorld", "build_mjcf", "mujoco_available", "require_mujoco"]

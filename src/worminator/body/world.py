@@ -30,13 +30,14 @@ import numpy as np
 from numba import njit
 
 from worminator.body.arena import Arena, distance_to_walls, load_arena, ray_distance
+from worminator.body.inputs import act_inputs, bool_mask, pose_component
 from worminator.body.kinematics import (
     MIN_PLACEMENT_GAP_M,
     RAMP_TOLERANCE_M,
     WALL_FRICTION,
     check_ramp_tolerance,
     drive,
-    drive_shadowed,
+    drive_pair,
     limits_array,
     slide_friction,
     store_pose,
@@ -201,10 +202,10 @@ class World:
         kept. Use this (or :meth:`reset`), not assignment to ``x_m`` etc.: the kernels keep
         derived state with the pose. ConfigError if a robot would overlap a wall."""
         n = self.n_robots
-        m = np.ones(n, np.bool_) if mask is None else _mask(mask, n)
-        x = np.where(m, _broadcast(x_m, n, "x_m"), self.x_m)
-        y = np.where(m, _broadcast(y_m, n, "y_m"), self.y_m)
-        h = np.where(m, _broadcast(heading_rad, n, "heading_rad"), self.heading_rad)
+        m = np.ones(n, np.bool_) if mask is None else bool_mask(mask, n)
+        x = np.where(m, pose_component(x_m, n, "x_m"), self.x_m)
+        y = np.where(m, pose_component(y_m, n, "y_m"), self.y_m)
+        h = np.where(m, pose_component(heading_rad, n, "heading_rad"), self.heading_rad)
         self.arena.check_placement(x, y, self.robot.radius_m, MIN_PLACEMENT_GAP_M)
         self.x_m[:] = x
         self.y_m[:] = y
@@ -240,7 +241,7 @@ class World:
         Returns ``self.outcome``: (n_robots,) int64, index into ``outcome_names`` (rules in
         order, then the default), -1 for robots not in ``mask``. Range noise comes from each
         robot's stream (none is drawn for robots beyond ``cull_m`` of every wall)."""
-        m = self._all if mask is None else _mask(mask, self.n_robots)
+        m = self._all if mask is None else bool_mask(mask, self.n_robots)
         self.sense_entry(m, self._beam_buf, *self.sense_state())
         return self.outcome
 
@@ -253,25 +254,8 @@ class World:
         LDS-01). pause: (n_robots,) bool, which ticks were food ticks (default: where the
         last sensed outcome is the motor map's ``pause_after`` outcome).
         """
-        n = self.n_robots
-        dt = self._period_s if dt_s is None else float(dt_s)
-        if not 0.0 <= dt < math.inf:
-            raise ConfigError(f"dt_s must be finite and >= 0, got {dt_s!r}")
-        if left is None or right is None:
-            if left is not None or right is not None:
-                raise ConfigError("act: give both left and right, or neither")
-            lf = rt = self._zeros
-            tk = self._none
-        else:
-            lf = _numbers(left, n, "left")
-            rt = _numbers(right, n, "right")
-            tk = ~self._busy if ticked is None else _mask(ticked, n)
-        if pause is None:
-            pz = self._none
-            from_outcome = True
-        else:
-            pz = _mask(pause, n)
-            from_outcome = False
+        lf, rt, tk, pz, from_outcome, dt = act_inputs(left, right, ticked, dt_s, pause, self.n_robots, self._period_s,
+                                                      self._busy, self._zeros, self._none)
         self.act_entry(lf, rt, tk, pz, from_outcome, dt, *self.act_state())
         self.time_s += dt
 
@@ -395,41 +379,6 @@ class World:
                 f"motor_map={self.motor_map.name!r})")
 
 
-def _broadcast(a, n: int, what: str) -> np.ndarray:
-    """A finite pose component: a number or (n,), as a fresh float64 array."""
-    arr = np.asarray(a, np.float64)
-    if arr.ndim == 0:
-        arr = np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
-    if not np.isfinite(arr).all():
-        raise ConfigError(f"{what} must be finite")
-    return np.ascontiguousarray(arr)
-
-
-def _numbers(a, n: int, what: str) -> np.ndarray:
-    """(n,) float64 muscle sums; a contiguous float64 array passes through uncopied."""
-    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
-        return a
-    arr = np.asarray(a, np.float64)
-    if arr.ndim == 0:
-        return np.full(n, float(arr))
-    if arr.shape != (n,):
-        raise ConfigError(f"{what} must be a number or shape ({n},), got shape {arr.shape}")
-    return np.ascontiguousarray(arr)
-
-
-def _mask(a, n: int) -> np.ndarray:
-    if type(a) is np.ndarray and a.dtype == np.bool_ and a.shape == (n,) and a.flags.c_contiguous:
-        return a
-    arr = np.asarray(a)
-    if arr.ndim == 0:
-        return np.full(n, bool(arr), np.bool_)
-    if arr.shape != (n,):
-        raise ConfigError(f"mask must be shape ({n},), got {arr.shape}")
-    return np.ascontiguousarray(arr, np.bool_)
-
-
 # -- fused kernels ------------------------------------------------------------------------
 @njit(cache=True, nogil=True)
 def sense_kernel(mask, buf, x, y, cos_h, sin_h, mount_x, mount_y, cos_beam, sin_beam, rule_mask, closer_than,
@@ -492,10 +441,10 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
     command component; a food tick is ``pause[i]``, or ``outcome[i] == pause_outcome``),
     then drive every robot through dt of its program; busy[i] = its program still runs.
     slide_mu: the contact model (:func:`~worminator.body.kinematics.drive`). The
-    odometry (x_odom .. w_odom) is driven through the same pieces without walls: by the
-    body's own drive while the two share heading and velocity and no wall is met
-    (:func:`~worminator.body.kinematics.drive_shadowed`, the same numbers for one drive
-    instead of two), on its own otherwise."""
+    odometry (x_odom .. w_odom) is driven through the same pieces without walls: with the
+    body in one drive while the two share their velocity
+    (:func:`~worminator.body.kinematics.drive_pair`, the same numbers for about one drive's
+    cost instead of two), on its own otherwise."""
     vmax = limits[0]
     wmax = limits[1]
     av = limits[2]
@@ -526,15 +475,16 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
         t_left = dt
         while t_left > 0.0:
             vc, wc, d = next_piece(i, prog, t_left)
-            # the odometry's heading and velocity still the body's (until a wall first
-            # stops it): the body's drive moves the odometry's position too (the shadow)
-            shadowed = tho == th and cho == ch and sho == sh and vo == vi and wo == wi
-            xi, yi, th, ch, sh, vi, wi, hit, gap, xs, ys = drive_shadowed(xi, yi, xo, yo, th, ch, sh, vi, wi, vc,
-                                                                          wc, d, vmax, wmax, av, aw, radius, circles,
-                                                                          segments, gap, ramp_tol, slide_mu)
-            if shadowed and not hit:
-                xo, yo, tho, cho, sho, vo, wo = xs, ys, th, ch, sh, vi, wi
+            if vo == vi and wo == wi:
+                # the odometry's velocity still the body's (always so until a wall first
+                # stops the robot, and again once both reach the same command): one drive
+                # for both, whose sub-steps they share
+                xi, yi, th, ch, sh, vi, wi, hit, gap, xo, yo, tho, cho, sho, vo, wo = drive_pair(
+                    xi, yi, th, ch, sh, vi, wi, xo, yo, tho, cho, sho, vc, wc, d, vmax, wmax, av, aw, radius,
+                    circles, segments, gap, ramp_tol, slide_mu)
             else:
+                xi, yi, th, ch, sh, vi, wi, hit, gap = drive(xi, yi, th, ch, sh, vi, wi, vc, wc, d, vmax, wmax, av, aw,
+                                                             radius, circles, segments, gap, ramp_tol, slide_mu)
                 # the wheels' own record of the same command: no walls, so it never stops
                 xo, yo, tho, cho, sho, vo, wo, _hit, _gap = drive(xo, yo, tho, cho, sho, vo, wo, vc, wc, d, vmax,
                                                                   wmax, av, aw, radius, no_circles, no_segments,
