@@ -376,14 +376,17 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
     """The threshold pass over every cell i of the block: fired[i] = bits of the active
     lanes with |a[i]| > thr[i], fmask[i] the same lanes as all-ones elements (see _pull).
     thr (N,) in a's dtype; a cell that may not fire has thr = a's max (|a| never exceeds it).
-    Returns 1 if some active lane of some cell has |a| > headroom, else 0 (an idle lane
-    does not tick, so it cannot overflow). |min| wraps to min and does not count, as in
-    the row kernel (the guard keeps |a| <= max, so min is never reached by ticking).
+    Returns 1 if some lane of some cell has |a| > headroom, else 0; the lanes are not
+    told apart (an idle lane does not tick and so cannot overflow: on 1 the caller looks
+    for an active one itself). |min| wraps to min and does not count, as in the row
+    kernel (the guard keeps |a| <= max, so min is never reached by ticking).
 
     One loop in LLVM rather than a call per cell: the overflow guard is then a running
-    signed max of |a| per lane, kept in registers and compared once per tick, where a
-    compare, pack and test per cell cost about as much as the threshold itself (signed,
-    not unsigned: AVX2 has no unsigned 64-bit max, and its emulation doubled the cost)."""
+    signed max of |a|, kept in one register (the row's registers folded into it: a
+    running max per lane took as many registers as the row, and the pass spilled them
+    every cell) and compared once per tick, where a compare, pack and test per cell cost
+    about as much as the threshold itself (signed, not unsigned: AVX2 has no unsigned
+    64-bit max, and its emulation doubled the cost)."""
     sig = types.int64(a, fired, fmask, active, thr, headroom)
 
     def codegen(context, builder, sig, args):
@@ -395,8 +398,10 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
         mv = _lanes(context, sig.args[2].dtype)
         hr = context.cast(builder, args[5], sig.args[5], sig.args[0].dtype)
         on = _bits(builder, args[3])
-        widest = cgutils.alloca_once(builder, sv)  # running max of |a|, promoted to registers
-        builder.store(_zeros(sv), widest)
+        per, n_pieces = _pieces(sv)
+        pty = ir.VectorType(sv.element, per)
+        widest = cgutils.alloca_once(builder, pty)  # running max of |a|, promoted to a register
+        builder.store(ir.Constant(pty, [0] * per), widest)
         n = cgutils.unpack_tuple(builder, a_a.shape)[0]
         with cgutils.for_range(builder, n) as loop:
             i = loop.index
@@ -407,9 +412,13 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
             builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [i]))
             _vstore(builder, builder.sext(fl, mv), _row_ptr(builder, m_a, i, mv))
             w = builder.load(widest)
-            builder.store(builder.select(builder.icmp_signed(">", av, w), av, w), widest)
-        bad = builder.and_(builder.icmp_signed(">", builder.load(widest), _splat(builder, hr, sv)), on)
-        bad = builder.bitcast(bad, _I64)
+            for p in range(n_pieces):
+                piece = builder.shuffle_vector(av, ir.Constant(sv, ir.Undefined),
+                                               ir.Constant(ir.VectorType(_I32, per), list(range(p * per, p * per + per))))
+                w = builder.select(builder.icmp_signed(">", piece, w), piece, w)
+            builder.store(w, widest)
+        bad = builder.icmp_signed(">", builder.load(widest), _splat(builder, hr, pty))
+        bad = builder.zext(builder.bitcast(bad, ir.IntType(per)), _I64)
         return builder.zext(builder.icmp_unsigned("!=", bad, ir.Constant(_I64, 0)), _I64)
 
     return sig, codegen
@@ -876,6 +885,8 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                     a[clamp_cell[k], l] = clamp_value[k]
         # 1. fired lanes of every cell, and the overflow guard
         if (_lanes_threshold(a, fired, fmask, act, thr, room) != 0) | (headroom < 0):
+            # some lane may be past the headroom: an active one stops the block here (an
+            # idle one, which does not tick, does not)
             for i in range(n_cells):
                 for l in range(n_lanes):
                     v = a[i, l]
@@ -883,7 +894,8 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                         overflow[blk, 0] = t
                         overflow[blk, 1] = i
                         overflow[blk, 2] = b0 + l
-            return
+            if overflow[blk, 0] >= 0 or headroom < 0:
+                return
         # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
         #    then one masked push of its out-weights into the targets' unfired lanes
         # Per event an OR of its lanes into the cell's bits; a cell joins the union when its
