@@ -194,11 +194,12 @@ def tick_work(connectome, dtype, n_instances=1024, n_ticks=50, p_touch=0.5, seed
       CSR pointer (8 B), active flag (1 B) and motor readout (16 B), and the state copied
       into its block and back once per call of state_ticks (2 N itemsize / state_ticks;
       default n_ticks);
-    - cache_bytes: traffic within the block's working set (state, fired-lane rows and
-      electrode input, block_bytes, L2-resident): the state read and written twice
-      (threshold pass, update) 4 N itemsize, the int8 fired-lane rows written N x 1 B and
-      read once per in-edge E x 1 B (and once per cell by the update, N x 1 B), the in-edge
-      lists E x 10 B shared by the block's lanes."""
+    - cache_bytes: traffic within the block's working set (state and fired-lane rows,
+      block_bytes, L2-resident): the state read and written twice (threshold pass,
+      update) 4 N itemsize, the int8 fired-lane rows written N x 1 B and read once per
+      in-edge E x 1 B (and once per cell by the update, N x 1 B), the in-edge lists
+      E x 10 B shared by the block's lanes (the electrode pushes, a few hundred rows per
+      block-tick, not counted)."""
     from worminator.engine import Simulation, compile_network
     from worminator.models.busbice import LANE_BLOCK, BusbiceModel
 
@@ -217,7 +218,7 @@ def tick_work(connectome, dtype, n_instances=1024, n_ticks=50, p_touch=0.5, seed
     bench_ticks = n_ticks if state_ticks is None else state_ticks
     dram = 8 * n_electrode + 8 + 1 + 16 + 2 * n_cells * itemsize / bench_ticks
     cache = 4 * n_cells * itemsize + 2 * n_cells + n_edges + 10 * n_edges / LANE_BLOCK
-    block = n_cells * LANE_BLOCK * (itemsize + 1 + 2)  # state, fired-lane rows (int8), electrode input (int16)
+    block = n_cells * LANE_BLOCK * (itemsize + 1)  # state, fired-lane rows (int8)
     # every in-edge in every lane, plus one push per electrode cell's out-edge per block
     # (both sets occur in nearly every block of 64 random choices)
     lane_adds = n_edges + (out_degree[touch].sum() + out_degree[food].sum()) / LANE_BLOCK
