@@ -11,7 +11,10 @@ around the loop), and the replay must end at the recorded poses (else no figure)
     python benchmarks/act_replay.py [--warm 600] [--periods 500] [--rounds 5]
     python benchmarks/act_replay.py --against REV [--repeats 3]   # REV and this tree, alternating
 
-One thread; the figure is ns of act per robot-period, median over ``--rounds`` replays.
+One thread; the figures are ns of act per robot-period (cycle counter: wall time, swayed
+by preemption on a shared machine) and, with ``--ab``, the whole replay's thread CPU time
+per robot-period (sense and act; sense is the same code on both sides), medians over
+``--rounds`` replays.
 """
 
 from __future__ import annotations
@@ -114,21 +117,25 @@ def profile(warm_s: float, n_periods: int, rounds: int, against: str | None = No
     cycles = np.zeros(1, np.int64)
     buf = np.empty(w.beam_buffer_size)
     samples = {side: [] for side in sides}
+    cpu_ns = {side: [] for side in sides}  # the whole replay's (sense and act) thread CPU time
     for r, side in [(r, side) for r in range(rounds + 1) for side in sides]:  # round 0 compiles
         replay = sides[side]
         for k, a in saved.items():
             getattr(w, k)[...] = a
         w.motor.prog[...] = prog
-        t0 = time.perf_counter()
+        t0, cpu0 = time.perf_counter(), time.thread_time()
         c_start = _cycles_now()
         replay(ml, mr, w._busy, buf, loop.physics_dt_s, w.sense_state(), w.act_state(), cycles)
         wall, c_all = time.perf_counter() - t0, _cycles_now() - c_start
+        cpu = time.thread_time() - cpu0
         got = (w.x_m, w.y_m, w.heading_rad, w.x_odom_m)
         if not all(np.array_equal(a, b) for a, b in zip(got, want, strict=True)):
             sys.exit("the replay did not end at the recorded poses")
         if r:
             samples[side].append(cycles[0] / c_all * wall / (n_periods * w.n_robots) * 1e9)
-    return {"act_ns": samples["new"], "old_act_ns": samples.get("old", []), "ticked": float(traj.ticked.mean()),
+            cpu_ns[side].append(cpu / (n_periods * w.n_robots) * 1e9)
+    return {"act_ns": samples["new"], "old_act_ns": samples.get("old", []), "cpu_ns": cpu_ns["new"],
+            "old_cpu_ns": cpu_ns.get("old", []), "ticked": float(traj.ticked.mean()),
             "digest": float(np.sum(want[0]) + np.sum(want[3]))}
 
 
@@ -192,6 +199,10 @@ def main(argv=None) -> int:
                 print(f"  {args.ab}'s act_kernel, same process, alternating: {statistics.median(o):.1f} "
                       f"({o[0]:.1f}-{o[-1]:.1f}) ns; new/old {statistics.median(o) / statistics.median(s):.2f}x "
                       "faster (both ended at the recorded poses)", flush=True)
+                c, oc = sorted(r["cpu_ns"]), sorted(r["old_cpu_ns"])
+                print(f"  sense + act, thread CPU per robot-period: new {statistics.median(c):.1f} "
+                      f"({c[0]:.1f}-{c[-1]:.1f}) ns, old {statistics.median(oc):.1f} ({oc[0]:.1f}-{oc[-1]:.1f}) ns; "
+                      f"new/old {statistics.median(oc) / statistics.median(c):.2f}x", flush=True)
     if args.against:
         if len({r["digest"] for side in res for r in res[side]}) != 1:
             print("the trees' poses differ: no ratio")

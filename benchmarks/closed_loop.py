@@ -246,11 +246,12 @@ def target_runs() -> dict:
     return out
 
 
-def targets_against(rev: str, repeats: int) -> None:
-    """The 1024-robot target, commit ``rev`` and this tree side by side (see the module doc)."""
+def targets_against(rev: str, repeats: int, src: Path | None = None) -> None:
+    """The 1024-robot target, commit ``rev`` and this tree (or the source folder ``src``)
+    side by side (see the module doc)."""
     from sensor_overhead import REPO, worktree
 
-    trees = {"old": worktree(rev) / "src", "new": REPO / "src"}
+    trees = {"old": worktree(rev) / "src", "new": src or REPO / "src"}
     runs: dict = {"old": [], "new": []}
     for _ in range(repeats):
         for side in ("old", "new"):  # alternating, so both meet the same load
@@ -311,6 +312,8 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="3 repeats, shorter runs, no target runs")
     ap.add_argument("--against", metavar="REV", help="with --targets-only: the 1024-robot target, commit REV "
                     "and this tree side by side (--repeats runs each)")
+    ap.add_argument("--src", type=Path, help="with --against: the source folder run as 'new' (default this tree's "
+                    "src; e.g. a copy of this tree without a colleague's half-made change)")
     ap.add_argument("--targets-json", action="store_true", help=argparse.SUPPRESS)  # --against's child
     ap.add_argument("--targets-only", action="store_true",
                     help="only the project's targets (Worminator alone, no Brian2 needed): runs in any "
@@ -322,7 +325,7 @@ def main(argv=None) -> int:
         return 0
     if args.targets_only and args.against:
         print("# " + machine_line())
-        targets_against(args.against, repeats)
+        targets_against(args.against, repeats, args.src)
         print(load_after())
         return 0
     if args.targets_only:

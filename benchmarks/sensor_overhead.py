@@ -133,9 +133,11 @@ def main(argv=None) -> int:
     ap.add_argument("--desync", type=float, default=0.0, metavar="SECONDS",
                     help="run this many simulated seconds untimed first, then time runs that each go on from "
                          "where the last ended (robots desynchronised; default 0: every run from the start)")
+    ap.add_argument("--src", type=Path, default=REPO / "src",
+                    help="the source folder run as 'new' (default this tree's src)")
     args = ap.parse_args(argv)
     old = worktree(args.old) / "src"
-    new = REPO / "src"
+    new = args.src
     print(machine_line())
     print(f"# old: {args.old} ({old.parent}); new: this tree; paper's set-up, seed {args.seed}, "
           f"{args.duration:g} s per run, {args.repeats} timed runs each side"
