@@ -4,14 +4,22 @@ The same tick as :func:`worminator.models.lif.run_lif`, operation for operation,
 are bit-identical: a block of LIF_LANES = 64 instances keeps each cell's v as one row of 64
 doubles (instances innermost) and which lanes fired as a bit mask per cell.
 
-1. integrate every cell (held where refractory) and set its fired mask;
+1. integrate every cell (held where refractory) and set its fired mask; a fired lane is
+   reset there and then (v = v_reset) and starts its refractory period;
 2. each cell pulls its fired in-edges, pre cells ascending, one masked vector add per edge
-   (``v += w where fired[pre]``): the additions reach each target in the order the
-   event-driven kernel makes them (fired cells ascending, out-edges in CSR order), and a lane
-   whose pre did not fire is left untouched, so the floating-point sums are the same;
-3. electrode-fired cells deliver per lane, in the order of the electrode set;
-4. fired cells reset and start their refractory period, lane by lane (about 11% of the
-   lanes fire on the C. elegans benchmark).
+   (``v += w where fired[pre] and not fired[i]``): the additions reach each target in the
+   order the event-driven kernel makes them (fired cells ascending, out-edges in CSR
+   order), and a lane whose pre did not fire is left untouched, so the floating-point sums
+   are the same; a target's fired lane takes none (the event-driven kernel's reset after
+   the deliveries discards them);
+3. electrode-fired cells deliver per lane, in the order of the electrode set, skipping
+   the targets' fired lanes likewise.
+
+Only v is kept per lane (a row of doubles per cell); a lane's refractory count and spike
+count are bit slices over the block's lanes (bit l of slice k of a cell: bit k of lane l's
+value), counted down and up by scalar bit operations per cell, and decoded into
+``refractory_left`` and ``spike_count`` at the end of the call (int64 rows of both
+tripled the tick's traffic through L2 at 32 lanes).
 
 The vector code is LLVM IR through numba intrinsics, as in the busbice lane kernel (whose
 helpers it shares): plain numba loops over rows need run-time aliasing checks per row. It
@@ -44,8 +52,6 @@ LIF_LANES = 64
 
 _I32 = ir.IntType(32)
 _I64 = ir.IntType(64)
-#: a padding lane's refractory count: it counts down one a tick, so it never reaches 0
-_HELD = np.int64(1) << 62
 
 
 @nb.njit(cache=True, inline="always")
@@ -63,18 +69,11 @@ def _lanes(context, dtype):
 #: mask into vpand + vpcmpeqq and back into one vmovmskpd
 CHUNK = 4
 #: chunks the pull keeps in registers per pass over a cell's in-edges (one accumulator each)
-PULL_GROUP = 4
+PULL_GROUP = 8
 #: lanes of a group: a block's lanes are worked on in whole groups (a block of 32 instances
 #: costs half the vector work of a full one)
 GROUP_CHUNKS = 4
 GROUP_LANES = GROUP_CHUNKS * CHUNK
-
-
-def _chunk_bits(builder, bits, c):
-    """Lanes 4c..4c+3 of the int64 lane bits ``bits`` -> <4 x i1> (broadcast, and, compare)."""
-    vty = ir.VectorType(_I64, CHUNK)
-    sel = ir.Constant(vty, [1 << (CHUNK * c + k) if CHUNK * c + k < 63 else -(1 << 63) for k in range(CHUNK)])
-    return builder.icmp_unsigned("==", builder.and_(_splat(builder, bits, vty), sel), sel)
 
 
 def _opaque(builder, value):
@@ -128,81 +127,94 @@ def _integrate_chunk(builder, rp, vp, vinf, decay, thr, on):
     return builder.zext(nib, _I64)
 
 
+def _blend_sign(builder, a, b, sign):
+    """``b`` where the sign bit of ``sign`` (<4 x i64>) is set, else ``a`` (<4 x double>):
+    one vblendvpd with AVX, which reads only the sign bit; LLVM's select on "sign < 0"
+    became a compare and an and (two operations) in the pull and integrate loops."""
+    if not _target_has_avx():
+        return builder.select(builder.icmp_signed("<", sign, ir.Constant(sign.type, [0] * CHUNK)), b, a)
+    fv = a.type
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(fv, [fv, fv, fv]),
+                                        "llvm.x86.avx.blendv.pd.256")
+    return builder.call(fn, [a, b, builder.bitcast(sign, fv)])
+
+
 @intrinsic
-def _lif_integrate(typingctx, v, refractory, fired, v_inf, i, decay, threshold, lanes, n_groups):
-    """Row i in the lanes of ``lanes`` (the others hold v and refractory, and do not fire):
-    refractory lanes count down and hold v; the others integrate exactly,
-    v = v_inf + (v - v_inf) * decay, and fire where v > threshold (fired[i]: lane bits).
-    ``v_inf``: (N, LIF_LANES) rows, or one value for every lane of row i. In CHUNK-lane
-    chunks, only the first ``n_groups`` groups of GROUP_LANES lanes (a narrower block leaves
-    the rest untouched: no work on lanes that hold no instance)."""
-    sig = types.void(v, refractory, fired, v_inf, i, decay, threshold, lanes, n_groups)
+def _lif_integrate(typingctx, v, fired, v_inf, i, decay, threshold, v_reset, act, n_groups):
+    """Row i: the lanes of ``act`` (int64 lane bits: ticking and not refractory) integrate
+    exactly, v = v_inf + (v - v_inf) * decay, and fire where v > threshold; a fired lane
+    is reset at once (v = v_reset: the deliveries after skip it, so it ends the tick at
+    v_reset, as when the reset came after them). fired[i] = the fired lanes' bits; the other
+    lanes keep v. ``v_inf``: (N, LIF_LANES) rows, or one value for every lane of row i. In
+    CHUNK-lane chunks, only the first ``n_groups`` groups of GROUP_LANES lanes. The
+    refractory counts and spike counts are the caller's, as bits (one v row is all the
+    vector state: the int64 refractory and count rows tripled the tick's L2 traffic)."""
+    sig = types.void(v, fired, v_inf, i, decay, threshold, v_reset, act, n_groups)
 
     def codegen(context, builder, sig, args):
-        v_a = context.make_array(sig.args[0])(context, builder, args[0])
-        r_a = context.make_array(sig.args[1])(context, builder, args[1])
-        f_a = context.make_array(sig.args[2])(context, builder, args[2])
-        i = args[4]
-        fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
-        rv = ir.VectorType(context.get_data_type(sig.args[1].dtype), CHUNK)
-        vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
-        rrow = _row_ptr(builder, r_a, i, _lanes(context, sig.args[1].dtype))
-        if isinstance(sig.args[3], types.Array):
-            vi_a = context.make_array(sig.args[3])(context, builder, args[3])
-            virow = _row_ptr(builder, vi_a, i, _lanes(context, sig.args[3].dtype))
+        v_t, f_t, vinf_t = sig.args[:3]
+        v_a, f_a = context.make_array(v_t)(context, builder, args[0]), context.make_array(f_t)(context, builder, args[1])
+        i = args[3]
+        fv = ir.VectorType(context.get_data_type(v_t.dtype), CHUNK)
+        iv = ir.VectorType(_I64, CHUNK)
+        vrow = _row_ptr(builder, v_a, i, _lanes(context, v_t.dtype))
+        if isinstance(vinf_t, types.Array):
+            vi_a = context.make_array(vinf_t)(context, builder, args[2])
+            virow = _row_ptr(builder, vi_a, i, _lanes(context, vinf_t.dtype))
             vinf_splat = None
         else:  # one v_inf for every lane of the row: no row to stream through the cache
-            vinf_splat = _splat(builder, context.cast(builder, args[3], sig.args[3], sig.args[0].dtype), fv)
-        decay = _splat(builder, args[5], fv)
-        thr = _splat(builder, args[6], fv)
+            vinf_splat = _splat(builder, context.cast(builder, args[2], vinf_t, v_t.dtype), fv)
+        decay = _splat(builder, args[4], fv)
+        thr = _splat(builder, args[5], fv)
+        v_new = _splat(builder, context.cast(builder, args[6], sig.args[6], v_t.dtype), fv)
+        act = _splat(builder, args[7], iv)
         bits_slot = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
-        lanes = args[7]
-        all_on = builder.icmp_signed("==", lanes, ir.Constant(_I64, -1))
-        with builder.if_else(all_on) as (then, otherwise):
-            # every lane ticks (no ``active`` schedule; padding lanes are held by their
-            # refractory count instead): no lane mask to form per chunk
-            for on_path in (then, otherwise):
-                with on_path:
-                    lanes_splat = None if on_path is then else _splat(builder, lanes, rv)
-                    for g in range(LIF_LANES // GROUP_LANES):
-                        # a runtime guard per group of chunks; the code inside stays unrolled
-                        with builder.if_then(builder.icmp_signed(">", args[8], ir.Constant(_I64, g))):
-                            for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
-                                on = None
-                                if lanes_splat is not None:
-                                    on = builder.sext(_chunk_sign_mask(builder, lanes_splat, c), rv)
-                                vinf = vinf_splat
-                                if vinf is None:
-                                    vinf = _vload(builder, _chunk_ptr(builder, virow, c, fv))
-                                nib = _integrate_chunk(builder, _chunk_ptr(builder, rrow, c, rv),
-                                                       _chunk_ptr(builder, vrow, c, fv), vinf, decay, thr, on)
-                                bits = builder.or_(builder.load(bits_slot),
-                                                   builder.shl(nib, ir.Constant(_I64, CHUNK * c)))
-                                builder.store(bits, bits_slot)
+        for g in range(LIF_LANES // GROUP_LANES):
+            # a runtime guard per group of chunks; the code inside stays unrolled
+            with builder.if_then(builder.icmp_signed(">", args[8], ir.Constant(_I64, g))):
+                for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
+                    vp = _chunk_ptr(builder, vrow, c, fv)
+                    vinf = vinf_splat if vinf_splat is not None else _vload(builder, _chunk_ptr(builder, virow, c, fv))
+                    on = _opaque(builder, _chunk_sign_bits(builder, act, c))
+                    old = _vload(builder, vp)
+                    x = builder.fadd(vinf, builder.fmul(builder.fsub(old, vinf), decay))
+                    # sign bit: ticking and above threshold (only sign bits are read below)
+                    fire = _opaque(builder, builder.and_(on, builder.sext(builder.fcmp_ordered(">", x, thr), iv)))
+                    _vstore(builder, _blend_sign(builder, _blend_sign(builder, old, x, on), v_new, fire), vp)
+                    nib = builder.bitcast(builder.icmp_signed("<", fire, ir.Constant(iv, [0] * CHUNK)),
+                                          ir.IntType(CHUNK))
+                    bits = builder.or_(builder.load(bits_slot),
+                                       builder.shl(builder.zext(nib, _I64), ir.Constant(_I64, CHUNK * c)))
+                    builder.store(bits, bits_slot)
         builder.store(builder.load(bits_slot), builder.gep(f_a.data, [i]))
         return context.get_dummy_value()
 
     return sig, codegen
 
 
-def _chunk_sign_mask(builder, bits_splat, c):
+def _chunk_sign_bits(builder, bits_splat, c):
     """Lanes 4c..4c+3 of the lane bits (``bits_splat``: the int64 bits in every element of a
-    <4 x i64>) -> <4 x i1>, by moving each lane's bit to the sign bit (one vpsllvq): a blend
-    reads only the sign bit, so LLVM drops the compare. One vector operation fewer per chunk
-    than :func:`_chunk_bits` (and + compare), in the pull's inner loop."""
+    <4 x i64>), each lane's bit moved to its element's sign bit (one vpsllvq): what
+    :func:`_blend_sign` and vmovmskpd read."""
     vty = bits_splat.type
-    shifts = ir.Constant(vty, [63 - (CHUNK * c + k) for k in range(CHUNK)])
-    return builder.icmp_signed("<", builder.shl(bits_splat, shifts), ir.Constant(vty, [0] * CHUNK))
+    return builder.shl(bits_splat, ir.Constant(vty, [63 - (CHUNK * c + k) for k in range(CHUNK)]))
 
 
 @intrinsic
-def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights, n_groups):
-    """v[i] += in_w[k] in the lanes where in_pre[k] fired, for k in lo..hi-1 in order, in the
-    first ``n_groups`` groups of GROUP_LANES lanes. In-edges whose pre fired in no lane are
-    dropped first (scratch ``masks``, ``weights``, at least hi - lo long): they would add
-    nothing. Then PULL_GROUP chunks of CHUNK lanes at a time, one accumulator register each,
-    loop over the kept edges (in L1)."""
-    sig = types.void(v, fired, in_pre, in_w, lo, hi, i, masks, weights, n_groups)
+def _lif_pull(typingctx, v, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups):
+    """v[i] += w[k] in the lanes where in_pre[k] fired and cell i did not, for k in lo..hi-1
+    in order (``in_neg_w``: -w), in the first ``n_groups`` groups of GROUP_LANES lanes (a
+    fired lane of i was reset in this tick's integrate: a delivery to it would be lost).
+    In-edges that add in no lane are dropped first (scratch ``masks``, ``weights``, at
+    least hi - lo long). Then up to PULL_GROUP chunks of CHUNK lanes at a time, one
+    accumulator register each, loop over the kept edges (in L1).
+
+    Each edge's chunk is ``acc - select(lane, -w, +0.0)``: exactly ``acc + w`` in a lane
+    whose pre fired (a - (-w) is a + w in IEEE arithmetic) and exactly ``acc`` elsewhere
+    (a - (+0.0) is a for every a, -0.0 included), so the sums are the event-driven
+    kernel's; unlike ``select(lane, acc + w, acc)`` the accumulator's chain is one
+    subtraction an edge, not a subtraction and a blend, and the blend is one vblendvpd."""
+    sig = types.void(v, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups)
 
     def codegen(context, builder, sig, args):
         v_a = context.make_array(sig.args[0])(context, builder, args[0])
@@ -214,94 +226,82 @@ def _lif_pull(typingctx, v, fired, in_pre, in_w, lo, hi, i, masks, weights, n_gr
         lo, hi, i = args[4], args[5], args[6]
         fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
         iv = ir.VectorType(_I64, CHUNK)
+        keep = builder.not_(builder.load(builder.gep(f_a.data, [i])))  # lanes of i that did not fire
         count = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
         with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
             k = builder.add(lo, loop.index)
-            bits = builder.load(builder.gep(f_a.data, [builder.load(builder.gep(pre_a.data, [k]))]))
+            bits = builder.and_(builder.load(builder.gep(f_a.data, [builder.load(builder.gep(pre_a.data, [k]))])),
+                                keep)
             n = builder.load(count)
             builder.store(bits, builder.gep(m_a.data, [n]))
             builder.store(builder.load(builder.gep(w_a.data, [k])), builder.gep(ws_a.data, [n]))
             live = builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(_I64, 0)), _I64)
             builder.store(builder.add(n, live), count)
+        lo = ir.Constant(_I64, 0)
         n_live = builder.load(count)
         n_chunks = builder.mul(args[9], ir.Constant(_I64, GROUP_CHUNKS))
         vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
-        # PULL_GROUP chunks per pass over the edges: independent accumulators hide the
-        # add + blend latency (one chunk alone is latency-bound, ~4 cycles per edge)
-        slots = [cgutils.alloca_once(builder, fv) for _ in range(PULL_GROUP)]
-        for g in range(LIF_LANES // CHUNK // PULL_GROUP):
-            chunks = [g * PULL_GROUP + q for q in range(PULL_GROUP)]
-            with builder.if_then(builder.icmp_signed(">", n_chunks, ir.Constant(_I64, chunks[0]))):
-                ptrs = [_chunk_ptr(builder, vrow, c, fv) for c in chunks]
-                for slot, vp in zip(slots, ptrs, strict=True):
-                    builder.store(_vload(builder, vp), slot)
-                with cgutils.for_range(builder, n_live) as loop:
-                    bits = _splat(builder, builder.load(builder.gep(m_a.data, [loop.index])), iv)
-                    w = _splat(builder, builder.load(builder.gep(ws_a.data, [loop.index])), fv)
-                    for slot, c in zip(slots, chunks, strict=True):
-                        m = _chunk_sign_mask(builder, bits, c)
-                        cur = builder.load(slot)
-                        builder.store(builder.select(m, builder.fadd(cur, w), cur), slot)
-                for slot, vp in zip(slots, ptrs, strict=True):
-                    _vstore(builder, builder.load(slot), vp)
+        zero = ir.Constant(fv, [0.0] * CHUNK)
+        def one_pass(chunks):
+            ptrs = [_chunk_ptr(builder, vrow, c, fv) for c in chunks]
+            slots = [cgutils.alloca_once(builder, fv) for _ in chunks]
+            for slot, vp in zip(slots, ptrs, strict=True):
+                builder.store(_vload(builder, vp), slot)
+            # +0.0 through a register LLVM cannot see into: knowing it, LLVM turns the blend into
+            # a compare and an and (two operations, not one vblendvpd)
+            zero_reg = _opaque(builder, zero)
+            with cgutils.for_range(builder, n_live) as loop:
+                q = builder.add(lo, loop.index)
+                bits = _splat(builder, builder.load(builder.gep(m_a.data, [q])), iv)
+                w = _splat(builder, builder.load(builder.gep(ws_a.data, [q])), fv)
+                for slot, c in zip(slots, chunks, strict=True):
+                    # opaque: LLVM would fold "a - select(m, y, 0.0)" back into
+                    # "select(m, a - y, a)", the blend on the chain again
+                    add = _opaque(builder, _blend_sign(builder, zero_reg, w, _chunk_sign_bits(builder, bits, c)))
+                    builder.store(builder.fsub(builder.load(slot), add), slot)
+            for slot, vp in zip(slots, ptrs, strict=True):
+                _vstore(builder, builder.load(slot), vp)
+
+        # up to PULL_GROUP chunks per pass over the edges (independent accumulators hide the
+        # subtraction's latency), whole groups only: a row holds n_chunks chunks
+        with builder.if_then(builder.icmp_signed(">", n_live, ir.Constant(_I64, 0))):
+            for start in range(0, LIF_LANES // CHUNK, PULL_GROUP):
+                full = builder.icmp_signed(">=", n_chunks, ir.Constant(_I64, start + PULL_GROUP))
+                with builder.if_else(full) as (then, otherwise):
+                    with then:
+                        one_pass(range(start, start + PULL_GROUP))
+                    with otherwise:
+                        for g0 in range(start, start + PULL_GROUP, GROUP_CHUNKS):  # the last groups
+                            with builder.if_then(builder.icmp_signed(">", n_chunks, ir.Constant(_I64, g0))):
+                                one_pass(range(g0, g0 + GROUP_CHUNKS))
         return context.get_dummy_value()
 
     return sig, codegen
 
 
 @intrinsic
-def _lif_reset(typingctx, v, refractory, count, bits, i, v_reset, refractory_new, n_groups):
-    """Row i in the lanes of ``bits`` (the cell's fired lanes): v = v_reset, refractory =
-    refractory_new, count += 1; the other lanes are kept. Whole vectors, CHUNK lanes at a
-    time in the first ``n_groups`` groups, each a load, a blend and a plain store (the
-    kept values through :func:`_opaque`: no masked store). One call per fired cell,
-    against a scalar store per fired lane (~8 cycles each, 40% of the tick's ~1400 at 32
-    lanes on the C. elegans benchmark)."""
-    sig = types.void(v, refractory, count, bits, i, v_reset, refractory_new, n_groups)
-
-    def codegen(context, builder, sig, args):
-        v_a, r_a, c_a = (context.make_array(sig.args[k])(context, builder, args[k]) for k in range(3))
-        i = args[4]
-        fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
-        iv = ir.VectorType(_I64, CHUNK)
-        vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
-        rrow = _row_ptr(builder, r_a, i, _lanes(context, sig.args[1].dtype))
-        crow = _row_ptr(builder, c_a, i, _lanes(context, sig.args[2].dtype))
-        bits = _splat(builder, args[3], iv)
-        v_new = _splat(builder, args[5], fv)
-        r_new = _splat(builder, args[6], iv)
-        for g in range(LIF_LANES // GROUP_LANES):
-            with builder.if_then(builder.icmp_signed(">", args[7], ir.Constant(_I64, g))):
-                for c in range(g * GROUP_CHUNKS, (g + 1) * GROUP_CHUNKS):
-                    m = _chunk_sign_mask(builder, bits, c)
-                    vp, rp, cp = (_chunk_ptr(builder, row, c, t) for row, t in ((vrow, fv), (rrow, iv), (crow, iv)))
-                    _vstore(builder, builder.select(m, v_new, _opaque(builder, _vload(builder, vp))), vp)
-                    _vstore(builder, builder.select(m, r_new, _opaque(builder, _vload(builder, rp))), rp)
-                    # a fired lane's mask is -1: count - (-1)
-                    _vstore(builder, builder.sub(_vload(builder, cp), builder.sext(m, iv)), cp)
-        return context.get_dummy_value()
-
-    return sig, codegen
-
-
-@intrinsic
-def _lane_scatter_add(typingctx, v, lane, post, amount, lo, hi):
-    """v[post[k], lane] += amount[k] for k in lo..hi-1, in order (v: a 2D C-contiguous block;
-    post: valid, non-negative cell numbers). An electrode-fired cell's delivery in one lane:
+def _lane_scatter_add(typingctx, v, fired, lane, post, amount, lo, hi):
+    """v[post[k], lane] += amount[k] for k in lo..hi-1, in order, except where post[k] fired
+    in ``lane`` (fired: lane bits per cell; such a lane was reset in this tick's integrate,
+    and a reset after the delivery would have undone it) (v: a 2D C-contiguous block; post:
+    valid, non-negative cell numbers). An electrode-fired cell's delivery in one lane:
     numba's ``v[post[e], l] += amount[e]`` adds negative-index wraparound on both indices."""
-    sig = types.void(v, lane, post, amount, lo, hi)
+    sig = types.void(v, fired, lane, post, amount, lo, hi)
 
     def codegen(context, builder, sig, args):
-        v_a, p_a, a_a = (context.make_array(sig.args[k])(context, builder, args[k]) for k in (0, 2, 3))
+        v_a, f_a, p_a, a_a = (context.make_array(sig.args[k])(context, builder, args[k]) for k in (0, 1, 3, 4))
         el = context.get_data_type(sig.args[0].dtype)
         row = cgutils.unpack_tuple(builder, v_a.strides)[0]
+        lane = args[2]
         base = builder.gep(builder.bitcast(v_a.data, ir.IntType(8).as_pointer()),
-                           [builder.mul(args[1], ir.Constant(_I64, context.get_abi_sizeof(el)))])
-        with cgutils.for_range(builder, builder.sub(args[5], args[4])) as loop:
-            k = builder.add(args[4], loop.index)
-            off = builder.mul(builder.load(builder.gep(p_a.data, [k])), row)
-            ptr = builder.bitcast(builder.gep(base, [off]), el.as_pointer())
-            builder.store(builder.fadd(builder.load(ptr), builder.load(builder.gep(a_a.data, [k]))), ptr)
+                           [builder.mul(lane, ir.Constant(_I64, context.get_abi_sizeof(el)))])
+        with cgutils.for_range(builder, builder.sub(args[6], args[5])) as loop:
+            k = builder.add(args[5], loop.index)
+            cell = builder.load(builder.gep(p_a.data, [k]))
+            reset = builder.trunc(builder.lshr(builder.load(builder.gep(f_a.data, [cell])), lane), ir.IntType(1))
+            ptr = builder.bitcast(builder.gep(base, [builder.mul(cell, row)]), el.as_pointer())
+            old = builder.load(ptr)
+            builder.store(builder.select(reset, old, builder.fadd(old, builder.load(builder.gep(a_a.data, [k])))), ptr)
         return context.get_dummy_value()
 
     return sig, codegen
@@ -347,6 +347,26 @@ def scatter_add(typingctx, v, post, amount, lo, hi):
     return sig, codegen
 
 
+@nb.njit(cache=True, boundscheck=False, nogil=True, inline="always")
+def _add_counts(count_bits, ones, twos):
+    """count_bits[:, i] += (twos[i], ones[i]) in every lane (vertical binary numbers, one bit
+    slice a row; at most count_bits' width), branch-free; ones and twos are left zero."""
+    for i in range(ones.shape[0]):
+        a, b = ones[i], twos[i]
+        w = count_bits[0, i]
+        count_bits[0, i] = w ^ a
+        carry = w & a
+        w = count_bits[1, i]
+        count_bits[1, i] = w ^ b ^ carry
+        carry = (w & b) | (carry & (w ^ b))
+        for k in range(2, count_bits.shape[0]):
+            w = count_bits[k, i]
+            count_bits[k, i] = w ^ carry
+            carry &= w
+        ones[i] = 0
+        twos[i] = 0
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_rest, r_m, v_threshold, v_reset,
                          refractory_ticks, weight_scale, indptr, post, weight, shared_ptr, shared_cell, inst_ptr,
@@ -369,12 +389,12 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
         in_ptr[i + 1] += in_ptr[i]
     fill = in_ptr[:-1].copy()
     in_pre = np.empty(n_edges, dtype=np.int64)
-    in_w = np.empty(n_edges, dtype=np.float64)
+    in_neg_w = np.empty(n_edges, dtype=np.float64)
     for j in range(n_cells):
         for e in range(indptr[j], indptr[j + 1]):
             q = fill[post[e]]
             in_pre[q] = j
-            in_w[q] = out_w[e]
+            in_neg_w[q] = -out_w[e]  # exact: the pull subtracts it
             fill[post[e]] = q + 1
     # block buffers, allocated once per call (a closed loop calls with one tick), rows as
     # wide as the widest block in whole groups: a share of 32 lanes keeps 32-lane rows, half
@@ -382,11 +402,37 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
     # so the tick's rows live in L2, not L1)
     width = min(LIF_LANES, (inst_hi - inst_lo + GROUP_LANES - 1) // GROUP_LANES * GROUP_LANES)
     vb = np.empty((n_cells, width), dtype=np.float64)
-    refr = np.empty((n_cells, width), dtype=np.int64)
     v_inf = np.empty((n_cells, width), dtype=np.float64)
     v_inf_cell = np.empty(n_cells, dtype=np.float64)
-    count = np.empty((n_cells, width), dtype=np.int64)
     fired = np.zeros(n_cells, dtype=np.int64)
+    ever = np.zeros(n_cells, dtype=np.int64)  # lanes that fired at least once in this call
+    # spike counts as bit slices: bit l of count_bits[k, i] is bit k of cell i's count in lane
+    # l (a count is at most n_ticks); a tick adds to a 2-bit counter (ones, twos), which
+    # goes into count_bits every third tick (it holds at most 3): branch-free, where a
+    # carry loop per fired cell mispredicted its exit
+    n_count_bits = 2
+    while (n_ticks >> n_count_bits) != 0:
+        n_count_bits += 1
+    count_bits = np.zeros((n_count_bits, n_cells), dtype=np.int64)
+    ones = np.zeros(n_cells, dtype=np.int64)
+    twos = np.zeros(n_cells, dtype=np.int64)
+    # a refractory lane's remaining count (> 0) as bit slices too, r_bits[k, i]; a fired
+    # lane starts at refractory_ticks - 1 (none if <= 0: its r is then that value, never > 0)
+    r_max = np.int64(0)
+    for i in range(n_cells):
+        r_max = max(r_max, refractory_ticks[i] - 1)
+    for b in range(inst_lo, inst_hi):
+        for i in range(n_cells):
+            r_max = max(r_max, refractory_left[b, i])
+    n_r_bits = 1
+    while n_r_bits < 63 and (r_max >> n_r_bits) != 0:
+        n_r_bits += 1
+    r_bits = np.zeros((n_r_bits, n_cells), dtype=np.int64)
+    r_new_bits = np.zeros((n_r_bits, n_cells), dtype=np.int64)  # -1 where bit k of refractory_ticks - 1 is set
+    for i in range(n_cells):
+        for k in range(n_r_bits):
+            if refractory_ticks[i] - 1 > 0 and ((refractory_ticks[i] - 1) >> k) & 1:
+                r_new_bits[k, i] = -1
     masks = np.empty(max_in, dtype=np.int64)
     weights = np.empty(max_in, dtype=np.float64)
     mark = np.zeros(n_cells, dtype=np.bool_)
@@ -395,44 +441,68 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
     total_r = np.zeros(LIF_LANES, dtype=np.int64)
     for b0 in range(inst_lo, inst_hi, LIF_LANES):
         n_lanes = min(inst_hi, b0 + LIF_LANES) - b0
-        lanes = np.int64(-1)  # padding lanes are held by their refractory count
+        valid = np.int64(-1) if n_lanes == LIF_LANES else (np.int64(1) << n_lanes) - 1  # padding lanes never tick
         n_groups = (n_lanes + GROUP_LANES - 1) // GROUP_LANES
         # the block's state, transposed to cells x lanes (read along the (B, N) rows);
-        # padding lanes: zeros, never active. For one-tick calls (a closed loop) this copy
-        # in and out costs more than the tick itself (~2 cycles per value, strided writes).
+        # padding lanes: zeros. For one-tick calls (a closed loop) this copy in and out
+        # costs more than the tick itself (~2 cycles per value, strided writes).
         for i in range(n_cells):
             v_inf_cell[i] = v_rest[i] + r_m[i] * i_ext[b0, i]
+            fired[i] = 0
+            ever[i] = 0
+            ones[i] = 0
+            twos[i] = 0
+        count_bits[:] = 0
+        r_bits[:] = 0
         uniform = True  # every lane's v_inf the cell's: one value a row, no row to stream
         for l in range(width):
             if l < n_lanes:
                 b = b0 + l
                 for i in range(n_cells):
                     vb[i, l] = v[b, i]
-                    refr[i, l] = refractory_left[b, i]
                     v_inf[i, l] = v_rest[i] + r_m[i] * i_ext[b, i]
-                    count[i, l] = 0
                     uniform &= v_inf[i, l] == v_inf_cell[i]
+                    r = refractory_left[b, i]
+                    if r > 0:
+                        for k in range(n_r_bits):
+                            r_bits[k, i] |= ((r >> k) & 1) << l
             else:
                 for i in range(n_cells):
                     vb[i, l] = 0.0
-                    refr[i, l] = _HELD  # refractory for good: never integrates or fires
                     v_inf[i, l] = 0.0
-                    count[i, l] = 0
         for t in range(n_ticks):
-            on = lanes
+            on = valid
             if active.shape[0] > 0:
                 on = np.int64(0)
                 for l in range(n_lanes):
                     if active[t, b0 + l]:
                         on |= np.int64(1) << l
-            if uniform:  # (a NaN v_inf is never equal: such a block takes the rows)
-                for i in range(n_cells):
-                    _lif_integrate(vb, refr, fired, v_inf_cell[i], i, decay[i], v_threshold[i], on, n_groups)
-            else:
-                for i in range(n_cells):
-                    _lif_integrate(vb, refr, fired, v_inf, i, decay[i], v_threshold[i], on, n_groups)
+            # integrate, threshold, and reset the fired lanes (the deliveries below skip
+            # them); refractory lanes count down, fired ones start their period
             for i in range(n_cells):
-                _lif_pull(vb, fired, in_pre, in_w, in_ptr[i], in_ptr[i + 1], i, masks, weights, n_groups)
+                busy = np.int64(0)
+                for k in range(n_r_bits):
+                    busy |= r_bits[k, i]
+                if uniform:  # (a NaN v_inf is never equal: such a block takes the rows)
+                    _lif_integrate(vb, fired, v_inf_cell[i], i, decay[i], v_threshold[i], v_reset[i], ~busy & on,
+                                   n_groups)
+                else:
+                    _lif_integrate(vb, fired, v_inf, i, decay[i], v_threshold[i], v_reset[i], ~busy & on, n_groups)
+                # r - 1 in the ticking refractory lanes (each r > 0: the borrow stops by the top
+                # bit), r = refractory_ticks - 1 in the fired ones; the fired lanes counted
+                f = fired[i]
+                borrow = busy & on
+                for k in range(n_r_bits):
+                    bit = r_bits[k, i]
+                    r_bits[k, i] = ((bit ^ borrow) & ~f) | (f & r_new_bits[k, i])
+                    borrow &= ~bit
+                ever[i] |= f
+                twos[i] |= ones[i] & f
+                ones[i] ^= f
+            if t % 3 == 2 or t == n_ticks - 1:
+                _add_counts(count_bits, ones, twos)
+            for i in range(n_cells):
+                _lif_pull(vb, fired, in_pre, in_neg_w, in_ptr[i], in_ptr[i + 1], i, masks, weights, n_groups)
             # electrode-fired cells deliver, per instance, in the order of its set
             for l in range(n_lanes):
                 if (on >> l) & 1 == 0:
@@ -441,12 +511,7 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                                        stim_list)
                 for k in range(n_stim):
                     s = stim_list[k]
-                    _lane_scatter_add(vb, l, post, out_w, indptr[s], indptr[s + 1])
-            # reset: whole chunks of the rows of each fired cell (about half the cells fire in
-            # some lane of 32, and the same cells tick after tick: the branch predicts)
-            for i in range(n_cells):
-                if fired[i] != 0:
-                    _lif_reset(vb, refr, count, fired[i], i, v_reset[i], refractory_ticks[i] - 1, n_groups)
+                    _lane_scatter_add(vb, fired, l, post, out_w, indptr[s], indptr[s + 1])
             if rec_spikes.shape[0] > 0:
                 for i in range(n_cells):
                     rest = fired[i]
@@ -475,10 +540,24 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                     for r in range(rec_cells.shape[0]):
                         rec_v[t, b0 + l, r] = vb[rec_cells[r], l]
         for l in range(n_lanes):
+            b = b0 + l
             for i in range(n_cells):
-                v[b0 + l, i] = vb[i, l]
-                refractory_left[b0 + l, i] = refr[i, l]
-                spike_count[b0 + l, i] += count[i, l]
+                v[b, i] = vb[i, l]
+                r = np.int64(0)
+                for k in range(n_r_bits):
+                    r |= ((r_bits[k, i] >> l) & 1) << k
+                if (ever[i] >> l) & 1:  # its last spike set it (a period of <= 0 ticks: to that value)
+                    if refractory_ticks[i] - 1 <= 0:
+                        r = refractory_ticks[i] - 1
+                elif refractory_left[b, i] <= 0:  # never refractory in this call: as it was
+                    r = refractory_left[b, i]
+                refractory_left[b, i] = r
+        for i in range(n_cells):
+            for k in range(n_count_bits):
+                rest = count_bits[k, i]
+                while rest != 0:
+                    spike_count[b0 + trailing_zeros(rest), i] += np.int64(1) << k
+                    rest &= rest - 1
 
 
 def lane_split(n_instances, n_threads):
