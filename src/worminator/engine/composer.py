@@ -36,6 +36,18 @@ runtime overlap checks: the kernels compile with LLVM's limit on those raised
 transmission computes ``1 + exp(...)`` once per presynaptic cell per tick; each edge divides
 its weight by it (the same numbers as per edge, a tenth of the exps on the C. elegans graph).
 
+``run_range`` has each cell loop twice: when every per-cell parameter array holds the same
+bits in every cell (checked once per call; -0.0 against 0.0 or a NaN counts as different),
+the loops read each parameter as one scalar, broadcast once, instead of a packed load per
+four cells (izhikevich on the C. elegans graph, one thread: ~1.3x the kernel at batch 64,
+~1.4x at batch 1); otherwise per cell. The same values go into the same operations, so the
+numbers are the same. The fired flags are bytes over whole 64-bit words, and the fired list
+is gathered a word at a time, skipping the words of cells that did not fire (about 1.5% of
+the cells fire per tick there). The cost: run_range's first compile takes about 4 s more CPU
+(5.3 -> 9.3 s with an empty cache, at load ~8). A loop doing a tick's arrival and the next
+tick's integrate in one pass (where no clamp, injection or idle tick comes between) was
+tried: vectorised, no masked stores, but slower (54 against 48 ms), so not kept.
+
 The source goes to a file named by a digest of everything that makes its machine code (the
 generated text, this file, the contract, the electrode helper and the model's source file),
 under :func:`cache_dir`, and is imported from there with numba's ``cache=True``: numba
