@@ -167,14 +167,21 @@ SOURCES = {"qif": QIF_SOURCE, "tally": TALLY_SOURCE, "liflike": LIFLIKE_SOURCE, 
 
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
-    """name -> path of each model file (written once per module; loading is once per process)."""
+    """name -> path of each model file (written once per module; loading is once per
+    process). Afterwards the registry is as it was: later tests list the shipped models."""
+    from worminator.models import base
+
+    loaded = dict(base._FILES)
     root = tmp_path_factory.mktemp("model_files")
     out = {}
     for key, src in SOURCES.items():
         path = root / f"{key}_model.py"
         path.write_text(textwrap.dedent(src))
         out[key] = str(path)
-    return out
+    yield out
+    for key in set(base._FILES) - set(loaded):  # what these files registered, nothing else
+        for model in base._FILES.pop(key):
+            base._REGISTRY.pop(model.name, None)
 
 
 @pytest.fixture(scope="module")
@@ -187,7 +194,13 @@ def test_a_model_file_registers_by_name(files):
     assert m.name == "qif-plugin" and get_model("qif-plugin") is m and get_model(files["qif"]) is m
 
 
-def test_bad_model_files_are_told_in_one_line(tmp_path):
+def test_a_model_files_parameters_keyed_by_its_path(files, worm):
+    """run --model FILE.py --model-param NAME=VALUE keys the parameters by the path."""
+    net = compile_network(worm, files["qif"], params={files["qif"]: {"tau_ms": 12.0}})
+    assert net.populations[0].params["tau_ms"][0] == 12.0
+
+
+def test_bad_model_files_are_told_in_one_line(files, tmp_path):
     with pytest.raises(ConfigError, match="no such file"):
         get_model(str(tmp_path / "missing.py"))
     broken = tmp_path / "broken.py"

@@ -355,7 +355,7 @@ def compile_network(
     if any(entries[k][2] is not None for k in present) and all(resolved[k].time_step == "tick" for k in present):
         names = ", ".join(sorted({resolved[k].name for k in present}))
         raise ConfigError(f"a {names} population's own @dt= needs a continuous-time population beside it: "
-                          f"{names} (time step \"tick\") alone ticks once per closed-loop period")
+                          f"{names} alone ticks once per closed-loop period (its time step is one tick)")
     # graded cells drive the other populations' cells: each takes its graded_in_scale
     graded_sources = any((s := spec_of(resolved[k])) is not None and s.graded is not None for k in present)
     pops = []
