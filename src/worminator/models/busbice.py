@@ -411,12 +411,16 @@ def _lanes_threshold(typingctx, a, fired, fmask, active, thr, headroom):
             fl = builder.and_(builder.icmp_signed(">", av, thr), on)
             builder.store(builder.bitcast(fl, _I64), builder.gep(f_a.data, [i]))
             _vstore(builder, builder.sext(fl, mv), _row_ptr(builder, m_a, i, mv))
-            w = builder.load(widest)
-            for p in range(n_pieces):
-                piece = builder.shuffle_vector(av, ir.Constant(sv, ir.Undefined),
-                                               ir.Constant(ir.VectorType(_I32, per), list(range(p * per, p * per + per))))
-                w = builder.select(builder.icmp_signed(">", piece, w), piece, w)
-            builder.store(w, widest)
+            # pairwise (a tree, not a chain through the pieces: at int64 each max is an
+            # emulated compare and blend, and 16 in a row per cell were a latency chain)
+            pieces = [builder.shuffle_vector(av, ir.Constant(sv, ir.Undefined),
+                                             ir.Constant(ir.VectorType(_I32, per), list(range(p * per, p * per + per))))
+                      for p in range(n_pieces)]
+            pieces.append(builder.load(widest))
+            while len(pieces) > 1:
+                x, y = pieces.pop(0), pieces.pop(0)
+                pieces.append(builder.select(builder.icmp_signed(">", x, y), x, y))
+            builder.store(pieces[0], widest)
         bad = builder.icmp_signed(">", builder.load(widest), _splat(builder, hr, pty))
         bad = builder.zext(builder.bitcast(bad, ir.IntType(per)), _I64)
         return builder.zext(builder.icmp_unsigned("!=", bad, ir.Constant(_I64, 0)), _I64)
