@@ -469,33 +469,41 @@ def drive(x, y, th, ch, sh, v, w, v_cmd, w_cmd, duration, vmax, wmax, av, aw, ra
     """
     vc = min(max(v_cmd, -vmax), vmax)
     wc = min(max(w_cmd, -wmax), wmax)
-    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw, ramp_tol)
-    return _drive_rest(x, y, th, ch, sh, v, w, vc, wc, duration, False, h_both, h_turn, h_line, av, aw, radius,
-                       circles, segments, gap_lb, slide_mu)
+    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw)
+    # (contact: a bool, not the literal False, or _drive_rest would compile once per literal)
+    return _drive_rest(x, y, th, ch, sh, v, w, vc, wc, duration, np.bool_(False), h_both, h_turn, h_line, av, aw,
+                       radius, circles, segments, gap_lb, ramp_tol, slide_mu)
 
 
 @njit(cache=True, inline="always")
-def _ramp_steps(v, w, vc, wc, av, aw, ramp_tol):
-    """(h_both, h_turn, h_line): the sub-step lengths for the three ramp kinds of a drive
-    from (v, w) toward (vc, wc), from |v| <= v_bound, |omega| <= w_bound (ramps are
-    monotonic). Only a call that starts off its command can ramp (a contact sets v to its
-    new target, 0), so the cube roots are taken once per call, and only then: computed
-    lazily inside the loop, LLVM speculates the pure cbrt calls into the common
-    constant-velocity path, which then costs twice as much."""
+def _ramp_steps(v, w, vc, wc, av, aw):
+    """(h_both, h_turn, h_line) of a drive from (v, w) toward (vc, wc): the sub-step
+    lengths for the three ramp kinds, from |v| <= v_bound, |omega| <= w_bound (ramps are
+    monotonic) at the call's start, each as -rate until :func:`_sub_step` first needs it
+    (then ``_ramp_step(rate, tol)``: a cube root, the same number as if taken here; most
+    calls need one kind or none, and the three cube roots were ~10% of act), inf where
+    the rate is 0 or the call starts at its command (it cannot ramp then: a contact sets v
+    to its new target, 0)."""
     if v == vc and w == wc:
         return np.inf, np.inf, np.inf
     v_bound = max(abs(v), abs(vc))
     w_bound = max(abs(w), abs(wc))
-    return (_ramp_step(v_bound * aw + w_bound * av, ramp_tol), _ramp_step(v_bound * aw, ramp_tol),
-            _ramp_step(w_bound * av, ramp_tol))
+    return _pending(v_bound * aw + w_bound * av), _pending(v_bound * aw), _pending(w_bound * av)
 
 
 @njit(cache=True, inline="always")
-def _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line):
-    """The next sub-step of a drive: (h, v, v1, w1, vm, wm): its length, the velocity at
-    its start (set to the command where that is reached), at its end, and the mean it is
-    driven at. The same numbers for the body and for the odometry while they share their
-    velocity and command (:func:`drive_pair`)."""
+def _pending(rate):
+    """A ramp step not taken yet: -rate (inf for a rate <= 0, as _ramp_step gives)."""
+    return np.inf if rate <= 0.0 else -rate
+
+
+@njit(cache=True, inline="always")
+def _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line, ramp_tol):
+    """The next sub-step of a drive: (h, v, w, v1, w1, vm, wm, h_both, h_turn, h_line):
+    its length, the velocity at its start (set to the command where that is reached), at
+    its end, the mean it is driven at, and the ramp steps (:func:`_ramp_steps`; the one
+    used here taken now if still pending). The same numbers for the body and for the
+    odometry while they share their velocity and command (:func:`drive_pair`)."""
     h = t_left
     if v == vc and w == wc:
         v1 = v  # the common case: at the command, one exact arc
@@ -510,10 +518,16 @@ def _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line):
         # Sub-step error of a mean-velocity arc: (|v| alpha + a |omega|) h^3 / 12; pure
         # rotation and straight ramps are exact in one piece (their h_* are inf).
         if tv > 0.0 and tw > 0.0:
+            if h_both < 0.0:
+                h_both = _ramp_step(-h_both, ramp_tol)
             h = min(h, tv, tw, h_both)
         elif tw > 0.0:
+            if h_turn < 0.0:
+                h_turn = _ramp_step(-h_turn, ramp_tol)
             h = min(h, tw, h_turn)
         elif tv > 0.0:
+            if h_line < 0.0:
+                h_line = _ramp_step(-h_line, ramp_tol)
             h = min(h, tv, h_line)
         v1 = _toward(v, vc, av, h)
         w1 = _toward(w, wc, aw, h)
@@ -526,7 +540,7 @@ def _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line):
         w1 = _toward(w, wc, aw, h)
         vm = 0.5 * (v + v1)
         wm = 0.5 * (w + w1)
-    return h, v, w, v1, w1, vm, wm
+    return h, v, w, v1, w1, vm, wm, h_both, h_turn, h_line
 
 
 @njit(cache=True, inline="always")
@@ -563,7 +577,7 @@ def _walled_step(x, y, th, ch, sh, vm, wm, h, dx, dy, radius, circles, segments,
 
 @njit(cache=True)
 def _drive_rest(x, y, th, ch, sh, v, w, vc, wc, t_left, contact, h_both, h_turn, h_line, av, aw, radius, circles,
-                segments, gap_lb, slide_mu):
+                segments, gap_lb, ramp_tol, slide_mu):
     """The rest (t_left s) of a drive toward the clipped command (vc, wc), from a state
     where ``contact`` says whether a wall has stopped the robot in this call already (see
     :func:`drive`; h_*: :func:`_ramp_steps` of the call's start). An arena without walls
@@ -571,7 +585,8 @@ def _drive_rest(x, y, th, ch, sh, v, w, vc, wc, t_left, contact, h_both, h_turn,
     while t_left > 0.0:
         if contact and slide_mu < 0.0:
             vc = 0.0  # stopped by a wall: only turning until the end of the step
-        h, v, w, v1, w1, vm, wm = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line)
+        h, v, w, v1, w1, vm, wm, h_both, h_turn, h_line = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn,
+                                                                    h_line, ramp_tol)
         dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
         x, y, hit, gap_lb = _walled_step(x, y, th, ch, sh, vm, wm, h, dx, dy, radius, circles, segments, gap_lb,
                                          slide_mu)
@@ -602,11 +617,12 @@ def drive_pair(x, y, th, ch, sh, v, w, xo, yo, tho, cho, sho, v_cmd, w_cmd, dura
     contact, gap_lb) and the odometry's (xo, yo, tho, cho, sho, v, w)."""
     vc = min(max(v_cmd, -vmax), vmax)
     wc = min(max(w_cmd, -wmax), wmax)
-    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw, ramp_tol)
+    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw)
     t_left = duration
     contact = False
     while t_left > 0.0:
-        h, v, w, v1, w1, vm, wm = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn, h_line)
+        h, v, w, v1, w1, vm, wm, h_both, h_turn, h_line = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn,
+                                                                    h_line, ramp_tol)
         dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
         dxo, dyo, cho1, sho1 = arc_step(vm, wm, h, cho, sho)
         if abs(vm) * h > MIN_TRAVEL_M:
@@ -628,11 +644,11 @@ def drive_pair(x, y, th, ch, sh, v, w, xo, yo, tho, cho, sho, v_cmd, w_cmd, dura
             if slide_mu < 0.0:
                 v1 = 0.0
             x, y, th, ch, sh, v, w, contact, gap_lb = _drive_rest(
-                x, y, th, ch, sh, v1, w1, vc, wc, t_left, True, h_both, h_turn, h_line, av, aw, radius, circles,
-                segments, gap_lb, slide_mu)
+                x, y, th, ch, sh, v1, w1, vc, wc, t_left, contact, h_both, h_turn, h_line, av, aw, radius, circles,
+                segments, gap_lb, ramp_tol, slide_mu)
             xo, yo, tho, cho, sho, vo, wo, _c, _g = _drive_rest(
-                xo, yo, tho, cho, sho, vo, w1, vc, wc, t_left, False, h_both, h_turn, h_line, av, aw, radius,
-                circles[:0], segments[:0], np.inf, slide_mu)
+                xo, yo, tho, cho, sho, vo, w1, vc, wc, t_left, not contact, h_both, h_turn, h_line, av, aw, radius,
+                circles[:0], segments[:0], np.inf, ramp_tol, slide_mu)
             return x, y, th, ch, sh, v, w, True, gap_lb, xo, yo, tho, cho, sho, vo, wo
         v = v1
     return x, y, th, ch, sh, v, w, False, gap_lb, xo, yo, tho, cho, sho, v, w
