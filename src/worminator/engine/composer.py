@@ -32,7 +32,9 @@ calls ``math.exp`` stays scalar there (numba calls libm per element; this llvmli
 SVML); :func:`worminator.models.vector_exp.vexp` packs (hh's step uses it). The cell loops
 read and write a few dozen arrays numba cannot prove distinct, so LLVM versions them with
 runtime overlap checks: the kernels compile with LLVM's limit on those raised
-(:data:`VECTORIZE_MEMORY_CHECK_THRESHOLD`; at the default 128 hh's loop stayed scalar). Graded
+(:data:`VECTORIZE_MEMORY_CHECK_THRESHOLD`; at the default 128 hh's loop stayed scalar), and
+with the model's ``vector_interleave`` vectors in flight where it sets one (hh: 2, its step
+is a latency-bound chain of three vexp). Graded
 transmission computes ``1 + exp(...)`` once per presynaptic cell per tick; each edge divides
 its weight by it (the same numbers as per edge, a tenth of the exps on the C. elegans graph).
 
@@ -216,24 +218,30 @@ def _first(a):
 
 
 @contextmanager
-def _many_alias_checks():
-    """LLVM's vectoriser allowed VECTORIZE_MEMORY_CHECK_THRESHOLD runtime overlap checks (a
-    process-wide LLVM option, set back to LLVM's default after)."""
+def _many_alias_checks(interleave: int = 0):
+    """LLVM's vectoriser allowed VECTORIZE_MEMORY_CHECK_THRESHOLD runtime overlap checks, and
+    ``interleave`` vectors in flight per loop iteration where it is not 0 (the model's
+    ``vector_interleave``); process-wide LLVM options, set back to LLVM's defaults after."""
     llvm.set_option("", f"-vectorize-memory-check-threshold={VECTORIZE_MEMORY_CHECK_THRESHOLD}")
+    if interleave:
+        llvm.set_option("", f"-force-vector-interleave={interleave}")
     try:
         yield
     finally:
         llvm.set_option("", f"-vectorize-memory-check-threshold={_LLVM_DEFAULT_CHECK_THRESHOLD}")
+        if interleave:
+            # 0 is the option's default: the vectoriser's cost model picks the count
+            llvm.set_option("", "-force-vector-interleave=0")
 
 
-def _compiles_with_many_alias_checks(dispatcher) -> None:
+def _compiles_with_many_alias_checks(dispatcher, interleave: int = 0) -> None:
     """Every compilation of ``dispatcher`` (a call with new types, ``address_of``, an explicit
     ``compile``: all go through ``Dispatcher.compile``) under :func:`_many_alias_checks`, so
-    that other kernels compiled in the process keep LLVM's default."""
+    that other kernels compiled in the process keep LLVM's defaults."""
     plain = dispatcher.compile
 
     def compile(sig):
-        with _many_alias_checks():
+        with _many_alias_checks(interleave):
             return plain(sig)
 
     dispatcher.compile = compile
@@ -629,6 +637,8 @@ def _digest(spec: ModelSpec, source: str) -> str:
     from worminator import kernel_cache
 
     h = hashlib.sha256(source.encode())
+    # an LLVM option of the compile, not in the text: machine code differs with it
+    h.update(f"vector_interleave={spec.vector_interleave}".encode())
     # models.vector_exp: compiled into the step of a model that calls vexp (hh)
     for dotted in ("engine.composer", "models.contract", "models.electrode_sets", "models.vector_exp"):
         h.update(kernel_cache.module_path(dotted).read_bytes())
@@ -653,7 +663,7 @@ def compose(spec: ModelSpec) -> ComposedKernels:
     path = cache_dir() / f"{safe}.py"
     module = import_source(path, source, f"_worminator_composed_{safe}", attrs)
     for name in ("run_range", "phase_fire", "phase_update", "phase_readout"):
-        _compiles_with_many_alias_checks(getattr(module, name))
+        _compiles_with_many_alias_checks(getattr(module, name), spec.vector_interleave)
     state, params = _names(spec)
     kernels = ComposedKernels(spec, state, params, module.run_range, module.phase_fire, module.phase_update, path,
                               module.phase_readout)

@@ -283,8 +283,17 @@ class ModelSpec:
     #: full activation, into ``i_ext`` for the tick (None: the model takes no graded input;
     #: a graded model uses its own ``graded_scale``): :mod:`worminator.engine.graded_links`
     graded_input_scale: float | None = 1.0
+    #: how many vectors of cells the composed cell loops keep in flight (LLVM's interleave
+    #: count; 0: LLVM's own choice). A step that is one long dependency chain per cell (hh:
+    #: three vexp in series) waits on latency, and two independent vectors per iteration
+    #: hide it; each element's operations are unchanged, so the numbers are the same bits.
+    #: A short step (izhikevich) runs slower with 2 (register spills), so it is per model.
+    vector_interleave: int = 0
 
     def __post_init__(self) -> None:
+        if not isinstance(self.vector_interleave, int) or not 0 <= self.vector_interleave <= 8:
+            raise ConfigError(f"model {self.name!r}: vector_interleave must be an integer from 0 to 8, "
+                              f"not {self.vector_interleave!r}")
         names = [s.name for s in self.state]
         if not names:
             raise ConfigError(f"model {self.name!r}: declares no state variables")

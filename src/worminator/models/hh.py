@@ -179,6 +179,10 @@ SPEC = ModelSpec(
     current_unit="uA/cm2",
     default_dt_s=25e-6,
     source="Hodgkin AL, Huxley AF (1952) J Physiol 117:500-544; rates as NEURON's hh.mod",
+    # the step is three vexp in series per cell, bound by their latency: two vectors of
+    # cells in flight (same bits; one thread, C. elegans graph, 300 steps: B=1 4.8 -> 3.3-4.1
+    # ms CPU, B=64 242-256 -> 199-202 ms)
+    vector_interleave=2,
 )
 
 MODEL = register_spec(SPEC)
