@@ -127,10 +127,13 @@ def check_model_params(model_params: Mapping[str, Any], where: str = "model_para
 
 def check_model_param(model: str, name: str, value: Any) -> None:
     """ConfigError unless the registered model ``model`` takes the override ``name`` =
-    ``value``; the message names the parameter and lists the model's parameters (the names
-    ``worminator models`` shows). The value is checked by the model's own ``params`` (the
-    check compile_network makes) where it is one value; a per-population array's length is
-    the network's, so it is checked when the network is compiled."""
+    ``value``: one of its parameters, or one of its constructor options
+    (:meth:`~worminator.models.base.NeuronModel.options`: busbice's ``order``, ``dtype``),
+    which compile_network takes among the same ``params``. The message names the parameter
+    and lists the model's parameters and options (the names ``worminator models`` shows).
+    An option's value is checked by the model's own ``with_options``, a parameter's by its
+    ``params`` (the checks compile_network makes) where it is one value; a per-population
+    array's length is the network's, so it is checked when the network is compiled."""
     from worminator.engine.graded_links import SCALE_PARAM
     from worminator.models.base import get_model, param_names
     from worminator.models.contract import spec_of
@@ -141,7 +144,18 @@ def check_model_param(model: str, name: str, value: Any) -> None:
     if m.graded_input_scale is not None or spec is not None and spec.graded is not None:
         # the engine's graded_in_scale: what the model's cells take from graded cells
         known = (*known, SCALE_PARAM)
+    options = m.options()
     listed = f"{m.name}'s parameters: {', '.join(known)}"
+    if options:
+        listed += f"; its options: {', '.join(options)}"
+    if name in options:
+        try:
+            m.with_options(**{name: value})
+        except ConfigError as exc:
+            raise ConfigError(f"{exc} ({listed})") from None
+        except (TypeError, ValueError) as exc:  # the constructor's own conversion (np.dtype)
+            raise ConfigError(f"{m.name} option {name!r}: {value!r} is refused: {exc} ({listed})") from None
+        return
     if name not in known:
         raise ConfigError(f"{m.name} has no parameter {name!r}; {listed}")
     if name == SCALE_PARAM or np.ndim(value) != 0:

@@ -75,6 +75,10 @@ class BusbiceModel(NeuronModel):
     #: the compiled closed loop ticks it in loop.fused from Simulation.busbice_plan
     period_loop: ClassVar[str | None] = "fused"
     readout_state: ClassVar[bool] = True  # muscles accumulate, never fire: the readout reads and resets them
+    #: Simulation.step runs busbice's own kernels (declared, not inferred from period_loop)
+    step_kernels: ClassVar[str | None] = "busbice"
+    #: one update per engine tick, no time constant: one tick per closed-loop period
+    time_step: ClassVar[str] = "tick"
 
     def __init__(self, order: str = "file", dtype=np.int64) -> None:
         if order not in ORDERS:

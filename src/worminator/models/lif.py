@@ -56,6 +56,8 @@ class LIFModel(NeuronModel):
     #: nA per unit weight from a graded cell at full activation (1 mV of v_inf at 10 MOhm)
     graded_input_scale: ClassVar[float | None] = 0.1
     step_kernels: ClassVar[str | None] = "lif"  # Simulation.step runs run_lif / run_lif_lanes
+    #: integrates over its dt_s parameter (compile_network passes each population's step)
+    time_step: ClassVar[str] = "dt_s"
 
     def params(self, cells, overrides=None):
         overrides = dict(overrides or {})
