@@ -1,7 +1,7 @@
 """Wheel odometry is the body driven without walls, bit for bit, also after contacts.
 
-The act kernel moves the odometry's position with the body's own increments while the
-two share heading and velocity (:func:`worminator.body.kinematics.drive_shadowed`) and
+The act kernel drives the odometry through the body's own sub-steps while the two share
+their velocity (:func:`worminator.body.kinematics.drive_pair`) and
 drives it on its own once a wall has separated them; either way it must be exactly what
 the same robot, with the same commands and noise draws, does in an arena without walls.
 """

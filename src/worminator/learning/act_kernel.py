@@ -8,7 +8,8 @@ While a robot presses on a wall (about 40% of a first chemotaxis generation's ro
 the odometry costs a second drive per piece. :func:`act_body` is ``act_kernel`` with the
 same arguments and the same body, motor programs and random draws, bit for bit (the body's
 drive is the same :func:`~worminator.body.kinematics.drive`; ``act_kernel``'s
-``drive_shadowed`` is that drive plus a shadow position), and leaves the odometry arrays
+:func:`~worminator.body.kinematics.drive_pair` is that drive with the odometry's own pose
+carried through the same sub-steps), and leaves the odometry arrays
 as they were. tests/learning/test_learning_episode_kernel.py checks compiled episodes
 (this kernel) against the period loop (``act_kernel``) measure for measure.
 """
