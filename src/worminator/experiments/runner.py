@@ -172,7 +172,9 @@ def preflight(spec: ExperimentSpec, given: Mapping[str, str] | None = None) -> N
         for key, module, loader in _BODY_LOADERS:
             _checked(spec, cond, key, getattr(config, key), given, getattr(importlib.import_module(module), loader))
         _checked(spec, cond, "source", config.source, given, _connectome)
-        if isinstance(config.model, str) and config.model != "busbice":  # busbice is built per order
+        # every model by name or file; its constructor options (busbice's order: NeuronModel.options)
+        # come from model_params / order and configure the instance compile_network builds
+        if isinstance(config.model, str):
             _checked(spec, cond, "model", config.model, given, get_model)
         connectome, net = base_network(config)
         perturbed = cond.perturbation.apply(net, seed=config.seed)

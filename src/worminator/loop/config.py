@@ -28,7 +28,8 @@ class LoopConfig:
     populations: ((model, cells), ...): cells (names, globs, groups) that run another
         model, first match wins (``compile_network(populations=...)``; docs/models.md
         "Mixed fidelity").
-    order / readout: busbice update order and motor readout (see ``compile_network``;
+    order / readout: the update order of every model with an ``order`` option (busbice's;
+        ``model_params`` may set it per model) and the motor readout (see ``compile_network``;
         ``auto`` picks the readout the connectome has cells for and is recorded as the
         one it picked).
     arena, robot, scanner, sensor_map, motor_map: names of bundled TOML data or paths.

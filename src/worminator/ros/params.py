@@ -102,13 +102,16 @@ BRAIN_PARAMS: tuple[Param, ...] = (
     Param("cmd_vel_frame_id", "base_link", "header.frame_id of TwistStamped commands"),
     Param("connectome", "celegans", "dataset name (see `worminator datasets`) or connectome file"),
     Param("model", "busbice", "neuron model of every cell (see worminator.models)"),
-    Param("order", "file", "busbice update order", choices=("file", "synchronous")),
+    Param("order", "file", "update order of a model with an order option (NeuronModel.options: busbice's; "
+          "file: the original's sweep, synchronous: the order-independent variant); others ignore it",
+          choices=("file", "synchronous")),
     Param("readout", "auto", "motor readout (the cells whose left/right sums drive the wheels; `worminator run "
           "--readout`): auto picks by what the connectome has (Busbice's muscles, else every body-wall muscle, "
           "else the head motor neurons)", choices=READOUTS),
     Param("ablate", "", "cells to remove before running (a selection, e.g. 'GABA' or 'AVA*'); empty: none"),
     Param("scan_period_s", 0.2, "the laser's scan period (s; LDS-01: 5 Hz): the brain time one scan holds, "
-          "round(scan_period_s / dt_s) engine steps of a continuous-time model (lif), one busbice tick",
+          "round(scan_period_s / dt_s) engine steps of a continuous-time model (lif), one tick of a tick model "
+          "(busbice)",
           positive=True),
     Param("sensor_map", "paper", "sensor map: bundled name or TOML file (which neurons a scan fires)"),
     Param("motor_map", "busbice", "motor map: busbice, differential, or TOML file (muscles -> velocity)"),
