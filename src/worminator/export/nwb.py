@@ -55,13 +55,7 @@ import numpy as np
 
 from worminator.errors import ConfigError
 
-#: unit and meaning of each neuron model's primary state variable (what recordings call state).
-STATE_UNITS: dict[str, tuple[str, str]] = {
-    "busbice": ("a.u.", "Busbice accumulator: dimensionless integer sum of the connectome weights "
-                        "delivered since the cell last fired (arbitrary units)"),
-    "lif": ("mV", "leaky integrate-and-fire membrane potential v"),
-}
-#: the unit of a model that STATE_UNITS does not list.
+#: the unit of a model that declares none (NeuronModel.state_unit is None).
 UNKNOWN_UNIT = ("a.u.", "the model's primary state variable (units not declared)")
 #: arrays with at least this many elements are written gzip-compressed.
 COMPRESS_MIN_ELEMENTS = 4096
@@ -448,8 +442,9 @@ def _add_states(nwb, f, network, cells, clock, names: tuple[str, ...], state, ow
 
     n_ticks = state.shape[0]
     idx = np.array([network.connectome.index[c] for c in names], np.int64)
-    model_of = {int(c): pop.model.name for pop in network.populations for c in pop.cells}
-    units = [STATE_UNITS.get(model_of[int(i)], UNKNOWN_UNIT) for i in idx]
+    # each model declares its state's unit (NeuronModel.state_unit): a new model needs no entry here
+    unit_of = {int(c): tuple(pop.model.state_unit or UNKNOWN_UNIT) for pop in network.populations for c in pop.cells}
+    units = [unit_of[int(i)] for i in idx]
     block, column = _block_columns(idx.size, n_ticks)
     n_blocks = int(block[-1]) + 1
     where = (f"acquisition/state_{owner}_k" if n_blocks == 1 else

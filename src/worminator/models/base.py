@@ -98,6 +98,9 @@ class NeuronModel(ABC):
     #: ``"lif"`` (:func:`worminator.models.lif.run_lif` / ``run_lif_lanes``), or None: its
     #: :meth:`fused_kernel` or the general path. A subclass that changes the step says None.
     step_kernels: ClassVar[str | None] = None
+    #: (unit, meaning) of the primary state variable: what recordings hold as a cell's state
+    #: and NWB files write as its unit (worminator.export.nwb); None: not declared ("a.u.")
+    state_unit: ClassVar[tuple[str, str] | None] = None
 
     # -- declarations the engine reads instead of the model's name (issue 10) --------------
     @property

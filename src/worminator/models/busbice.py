@@ -79,6 +79,9 @@ class BusbiceModel(NeuronModel):
     step_kernels: ClassVar[str | None] = "busbice"
     #: one update per engine tick, no time constant: one tick per closed-loop period
     time_step: ClassVar[str] = "tick"
+    state_unit: ClassVar[tuple[str, str] | None] = (
+        "a.u.", "Busbice accumulator: dimensionless integer sum of the connectome weights delivered since "
+                "the cell last fired (arbitrary units)")
 
     def __init__(self, order: str = "file", dtype=np.int64) -> None:
         if order not in ORDERS:

@@ -382,6 +382,8 @@ class ContractModel(NeuronModel):
         self.name = spec.name  # type: ignore[misc]  # per instance: one class serves all specs
         self.primary = spec.primary  # type: ignore[misc]
         self.graded_input_scale = spec.graded_input_scale  # type: ignore[misc]
+        var = next(s for s in spec.state if s.name == spec.primary)
+        self.state_unit = (var.unit, f"{spec.name} {var.name}: {var.doc or 'the primary state variable'}")  # type: ignore[misc]
         self.__doc__ = f"{spec.name}: {spec.doc}"
         self._kernels = None
 

@@ -58,6 +58,7 @@ class LIFModel(NeuronModel):
     step_kernels: ClassVar[str | None] = "lif"  # Simulation.step runs run_lif / run_lif_lanes
     #: integrates over its dt_s parameter (compile_network passes each population's step)
     time_step: ClassVar[str] = "dt_s"
+    state_unit: ClassVar[tuple[str, str] | None] = ("mV", "leaky integrate-and-fire membrane potential v")
 
     def params(self, cells, overrides=None):
         overrides = dict(overrides or {})
