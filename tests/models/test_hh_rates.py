@@ -41,7 +41,7 @@ def test_rates_within_1e_13_of_the_exact_rates():
     for v in np.linspace(-120.0, 80.0, 457):
         if min(abs(v + 40.0), abs(v + 55.0)) < 1e-2:
             continue
-        for ours, exact in zip(rates(float(v)), _exact_rates(float(v))):
+        for ours, exact in zip(rates(float(v)), _exact_rates(float(v)), strict=True):
             worst = max(worst, _rel(ours, exact))
     assert worst <= 1e-13, f"largest relative error {worst:.3g}"
 
@@ -73,5 +73,5 @@ def test_one_step_within_1e_12_of_the_exact_scheme():
         g = g_na + g_k + g_l
         v_inf = (g_na * p["e_na_mv"] + g_k * p["e_k_mv"] + g_l * p["e_l_mv"] + i_in) / g
         v1 = v_inf + (v - v_inf) * mpmath.exp(-dt * g / p["c_m"])
-        for got, exact in zip(ours[:4], (v1, m1, h1, n1)):
+        for got, exact in zip(ours[:4], (v1, m1, h1, n1), strict=True):
             assert _rel(got, exact) <= 1e-12, f"step from v = {v}: {got!r} vs {mpmath.nstr(exact, 20)}"
