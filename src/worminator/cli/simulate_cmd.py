@@ -70,6 +70,9 @@ def run(args) -> int:
     if args.dtype is not None and "dtype" not in options:
         raise ConfigError(f"--dtype {args.dtype}: model {model.name} has no dtype option "
                           f"(its options: {', '.join(options) or 'none'})")
+    if args.order != "file" and "order" not in options:  # it would do nothing, and be recorded
+        raise ConfigError(f"--order {args.order}: model {model.name} has no update order "
+                          f"(its options: {', '.join(options) or 'none'})")
     given = {k: v for k, v in (("order", args.order), ("dtype", args.dtype)) if k in options and v is not None}
     model = model.with_options(**given)
     connectome = load_source(args)
@@ -106,7 +109,8 @@ def run(args) -> int:
         rec.save(args.out)
     fired = int(rec.fired.sum()) if rec.fired is not None else 0
     print(f"simulated {args.ticks} ticks of {len(net.cells)} cells x {args.instances} instance(s) "
-          f"({args.model}, order {args.order}); {fired} spikes; wrote {args.out}")
+          f"({args.model}{f', order {args.order}' if 'order' in options else ''}); {fired} spikes; "
+          f"wrote {args.out}")
     return 0
 
 

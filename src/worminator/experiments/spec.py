@@ -245,8 +245,11 @@ class ExperimentSpec:
         from worminator.loop import LoopConfig
 
         settings = {**self.network, **self.body, **dict(condition.overrides)}
-        return LoopConfig(n_robots=self.robots, duration_s=self.duration_s,
-                          seed=run_seed(self.seed, replicate), **settings)
+        try:
+            return LoopConfig(n_robots=self.robots, duration_s=self.duration_s,
+                              seed=run_seed(self.seed, replicate), **settings)
+        except ConfigError as exc:  # a setting's conflict with another (order, model_params): where
+            raise ConfigError(f"{self.path or self.name} condition {condition.name!r}: {exc}") from None
 
     def runs(self) -> list[RunSpec]:
         """Every run, condition-major, in a fixed order."""

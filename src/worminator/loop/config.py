@@ -19,6 +19,15 @@ PHYSICS = ("kinematic", "mujoco")
 CONTACTS = ("stop", "slide")
 
 
+class _DefaultOrder(str):
+    """LoopConfig's ``order`` when none was given (it equals "file"): a ``model_params``
+    order is then what runs, and the record's ``order`` says so (:func:`_settle_order`)."""
+
+
+#: the default update order, told apart from an explicit ``order="file"`` by identity
+DEFAULT_ORDER = _DefaultOrder("file")
+
+
 @dataclass(frozen=True)
 class LoopConfig:
     """Everything that determines a closed-loop run (with the network's perturbations).
@@ -31,7 +40,10 @@ class LoopConfig:
     order / readout: the update order of every model with an ``order`` option (busbice's;
         ``model_params`` may set it per model) and the motor readout (see ``compile_network``;
         ``auto`` picks the readout the connectome has cells for and is recorded as the
-        one it picked).
+        one it picked). An order other than "file" for a run none of whose models has one
+        (lif), or one that a run model's ``model_params`` order contradicts, is a
+        ConfigError; with no order given, the run models' model_params order (when they
+        agree) is recorded as ``order``.
     arena, robot, scanner, sensor_map, motor_map: names of bundled TOML data or paths.
     brain_dt_s: the brain's tick (None: the scanner period, 0.2 s for the LDS-01: a robot
         brain ticks when a fresh scan arrives and its motor program is done).
@@ -56,7 +68,7 @@ class LoopConfig:
     model: str = "busbice"
     model_params: dict[str, dict[str, Any]] = field(default_factory=dict)
     populations: tuple[tuple[str, str], ...] = ()
-    order: str = "file"
+    order: str = DEFAULT_ORDER
     readout: str = "published"
     arena: str = "paper"
     robot: str = "turtlebot3_burger"
@@ -86,6 +98,7 @@ class LoopConfig:
         if self.contact not in CONTACTS:
             raise ConfigError(f"contact must be one of {', '.join(CONTACTS)}, got {self.contact!r}")
         check_model_params(self.model_params)
+        object.__setattr__(self, "order", _settle_order(self))
 
     def replace(self, **changes) -> LoopConfig:
         return dataclasses.replace(self, **changes)
@@ -99,7 +112,53 @@ class LoopConfig:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ConfigError(f"{where}: unknown setting(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-        return cls(**data)
+        data = dict(data)
+        if data.get("order") == "file" and any(
+                isinstance(v, Mapping) and "order" in v for v in (data.get("model_params") or {}).values()):
+            # a record written before order and model_params were reconciled held the
+            # default "file" beside a model_params order, which is what ran
+            data.pop("order")
+        try:
+            return cls(**data)
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
+
+
+def _settle_order(config: LoopConfig) -> str:
+    """The run's ``order``, checked against its models and ``model_params`` (one-line
+    ConfigError): an order other than "file" where no model of the run has an ``order``
+    option (lif: it would do nothing) is refused; so is an explicit ``order`` that a run
+    model's ``model_params`` order contradicts. With no ``order`` given, the model_params
+    order of the run's models with one (when they all give the same) is the order."""
+    from worminator.models.base import get_model
+
+    run_models = [config.model, *(m for m, _ in config.populations)]
+    taking, given = [], {}
+    for name in dict.fromkeys(run_models):
+        try:
+            model = get_model(name)
+        except ConfigError:
+            return config.order  # an unknown model is told where the network is compiled
+        if "order" in model.options():
+            taking.append(name)
+            params = config.model_params.get(name) or config.model_params.get(model.name) or {}
+            if "order" in params:
+                given[name] = params["order"]
+    order = config.order
+    if order is DEFAULT_ORDER:
+        values = set(given.values())
+        if len(given) == len(taking) and len(values) == 1:
+            return str(values.pop())
+        return order
+    for name, value in given.items():
+        if value != order:
+            raise ConfigError(f"order {order!r} and model_params {name} order {value!r} disagree: give the update "
+                              f"order once (order for every model with one, model_params.{name}.order for {name} alone)")
+    if not taking and order != "file":
+        models = ", ".join(dict.fromkeys(run_models))
+        raise ConfigError(f"order {order!r}: no model of this run has an update order ({models}; busbice has one); "
+                          f"leave order out, or set model_params.busbice.order to apply it only where busbice runs")
+    return order
 
 
 def check_model_params(model_params: Mapping[str, Any], where: str = "model_params") -> None:
