@@ -484,7 +484,7 @@ def instrumented_source(src: str) -> str:
             inside = True
         elif inside and line.startswith(("def ", "@")):
             inside = False
-        if inside and re.match(r"^    for t in range\(n_ticks\):", line):
+        if inside and re.match(r"^    for t in range\((t_first, )?n_ticks\):", line):
             out += [line, "        _ph_start()"]
             continue
         if inside:

@@ -684,7 +684,15 @@ def _run_busbice_lanes_range(
     Sums run in 16 bits when every cell's |in-weights| sum to less than 2**14 (so that
     network input plus electrode input stays below 2**15), else in the weights' dtype.
     """
-    if sums_fit_int16(in_ptr, in_w):
+    if sums_fit_int16(in_ptr, in_w) and accT.itemsize > 2 and active.shape[0] > 1:
+        # several ticks: each block on an int16 copy while its values allow (the copy is
+        # made anyway, see _lanes_blocks)
+        _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16),
+                             in_split, out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells,
+                             active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell,
+                             inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor,
+                             overflow)
+    elif sums_fit_int16(in_ptr, in_w):
         _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16), in_split,
                       out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells, active,
                       shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
@@ -790,7 +798,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active,
                          shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
                          clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired,
-                         electrode, totals, union, fmask, order, narrow)
+                         electrode, totals, union, fmask, order, narrow, 0, False, False)
         else:
             # the block's state columns; padding lanes (of a last, partial block) stay
             # inactive and zero
@@ -805,10 +813,111 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                          out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr,
                          shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
                          clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode,
-                         totals, union, fmask, order, narrow)
+                         totals, union, fmask, order, narrow, 0, False, False)
             for i in range(n_cells):
                 for l in range(n_lanes):
                     accT[i, cols[l]] = padded[i, l]
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr,
+                         out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell,
+                         inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom,
+                         rec_cells, rec_state, rec_fired, motor, overflow):
+    """_lanes_blocks (always on a copy of each block) for int16 sums (in_w, out_w int16) and a
+    wider state: a block whose every value v has |v| <= room16 ticks on an int16 copy, half
+    the vector width of an int32 row in the threshold pass, the update and the pushes
+    (the closed loop's narrow layout, loop/fused.py, does the same per period).
+
+    room16 = 32767 less what one tick may add (top - headroom: the network's and electrode
+    input, with the largest injection, as Simulation computes headroom) and less the
+    largest sum of |injections| of one tick: while the threshold pass finds every |a| <=
+    room16 (its overflow guard, run with room16), the tick's pushes and pulls and the next
+    tick's injections and clamps stay inside int16, so every int16 value is the wide
+    state's. When the guard trips (tick t), the block is widened and goes on from tick t's
+    threshold pass in the state's dtype, where the real headroom guards it, as in
+    _lanes_blocks: the same results, overflow reports included. A block that does not fit
+    at the start runs wide throughout; clamp values past room16 turn the narrow copy off."""
+    n_cells = accT.shape[0]
+    n_inst = n_lane_instances(accT, lanes)
+    mapped = lanes.shape[0] > 0
+    top = np.iinfo(accT.dtype).max
+    thr = np.empty(n_cells, dtype=accT.dtype)
+    thr16 = np.empty(n_cells, dtype=np.int16)
+    for i in range(n_cells):
+        x = min(threshold[i], top)
+        thr[i] = max(x, -top) if can_fire[i] else top
+        y = min(threshold[i], np.int64(32767))
+        thr16[i] = max(y, np.int64(-32767)) if can_fire[i] else np.int16(32767)
+    room = max(min(headroom, top), 0)
+    injected = np.int64(0)
+    for t in range(inject_ptr.shape[0] - 1):
+        tick_sum = np.int64(0)
+        for k in range(inject_ptr[t], inject_ptr[t + 1]):
+            v = np.int64(inject_value[k])
+            tick_sum += max(v, -v)
+        injected = max(injected, tick_sum)
+    room16 = np.int64(32767) - (np.int64(top) - np.int64(headroom)) - injected
+    for k in range(clamp_value.shape[0]):
+        v = np.int64(clamp_value[k])
+        if v > room16 or v < -room16:
+            room16 = np.int64(-1)
+    fired = np.empty(n_cells, dtype=np.int64)
+    fmask = np.empty((n_cells, LANE_BLOCK), dtype=np.int8)
+    order = update_order(in_ptr, in_split)
+    electrode = np.zeros(n_cells, dtype=np.int64)
+    totals = np.empty((2, LANE_BLOCK), dtype=np.int64)
+    union = np.empty(n_cells + 1, dtype=np.int64)
+    narrow = np.empty(n_cells, dtype=np.bool_)
+    for i in range(n_cells):
+        seg = in_w[in_ptr[i]:in_ptr[i + 1]]
+        widest = 0
+        for k in range(seg.shape[0]):
+            w = np.int64(seg[k])
+            widest += max(w, -w)
+        narrow[i] = widest <= 127
+    padded = np.empty((n_cells, LANE_BLOCK), dtype=accT.dtype)
+    pad16 = np.empty((n_cells, LANE_BLOCK), dtype=np.int16)
+    cols = np.empty(LANE_BLOCK, dtype=np.int64)
+    for blk in range(blk_lo, blk_hi):
+        b0 = blk * LANE_BLOCK
+        n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
+        overflow[blk, 0] = -1
+        for l in range(n_lanes):
+            cols[l] = lanes[b0 + l] if mapped else b0 + l
+        fits = room16 >= 0
+        for i in range(n_cells):
+            for l in range(LANE_BLOCK):
+                v = np.int64(accT[i, cols[l]]) if l < n_lanes else np.int64(0)
+                fits &= (v <= room16) & (v >= -room16)
+                pad16[i, l] = np.int16(v)
+        t_stop = np.int64(0)
+        if fits:
+            t_stop = _block_ticks(pad16[:, :], blk, b0, n_lanes, n_inst, thr16, room16, can_fire, in_ptr, in_pre, in_w,
+                                  in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active,
+                                  shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
+                                  clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow,
+                                  fired, electrode, totals, union, fmask, order, narrow, 0, False, True)
+            if t_stop < 0:
+                for i in range(n_cells):
+                    for l in range(n_lanes):
+                        accT[i, cols[l]] = pad16[i, l]
+                continue
+            for i in range(n_cells):
+                for l in range(LANE_BLOCK):
+                    padded[i, l] = pad16[i, l]
+        else:
+            for i in range(n_cells):
+                for l in range(LANE_BLOCK):
+                    padded[i, l] = accT[i, cols[l]] if l < n_lanes else 0
+        _block_ticks(padded[:, :], blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split,
+                     out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell,
+                     inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom,
+                     rec_cells, rec_state, rec_fired, motor, overflow, fired, electrode, totals, union, fmask, order,
+                     narrow, t_stop, fits, False)
+        for i in range(n_cells):
+            for l in range(n_lanes):
+                accT[i, cols[l]] = padded[i, l]
 
 
 @nb.njit(cache=True, inline="always")
@@ -866,9 +975,14 @@ def _join_lanes(typingctx, bits, cells, n, inst_ptr, inst_cell, q0, n_lanes, act
 def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post,
                  out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
                  inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state,
-                 rec_fired, motor, overflow, fired, electrode, totals, union, fmask, order, narrow):
-    """Every tick of one block: ``a`` (N, LANE_BLOCK) is its state (a view of the batch's
-    or a padded copy); lanes n_lanes.. are padding."""
+                 rec_fired, motor, overflow, fired, electrode, totals, union, fmask, order, narrow, t_first=0,
+                 resume=False, narrow_state=False):
+    """Ticks t_first.. of one block: ``a`` (N, LANE_BLOCK) is its state (a view of the batch's
+    or a padded copy); lanes n_lanes.. are padding. Returns -1, or with ``narrow_state``
+    (``a`` an int16 copy of a wider state, ``room`` its guard: see _lanes_blocks_narrow) the
+    tick at whose threshold pass some |a| passed the guard, its injections and clamps
+    already applied: the caller widens the block and goes on from there with ``resume``
+    (tick t_first's injections are then not added again; a clamp is idempotent)."""
     n_cells = a.shape[0]
     n_ticks = active.shape[0]
     use_inst = inst_ptr.shape[0] > 1
@@ -876,14 +990,14 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
     total_l = totals[0]
     total_r = totals[1]
     idle_lanes = np.zeros(LANE_BLOCK, dtype=a.dtype)  # all-ones in the idle lanes
-    for t in range(n_ticks):
+    for t in range(t_first, n_ticks):
         act = np.int64(0)
         for l in range(LANE_BLOCK):
             on = l < n_lanes and active[t, b0 + l]
             if on:
                 act |= one << l
             idle_lanes[l] = 0 if on else -1
-        for k in range(inject_ptr[t], inject_ptr[t + 1]):
+        for k in range(inject_ptr[t], inject_ptr[t + 1] if not (resume and t == t_first) else inject_ptr[t]):
             c = inject_cell[k]
             for l in range(n_lanes):
                 if (act >> l) & 1:
@@ -896,6 +1010,8 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                     a[clamp_cell[k], l] = clamp_value[k]
         # 1. fired lanes of every cell, and the overflow guard
         if (_lanes_threshold(a, fired, fmask, act, thr, room) != 0) | (headroom < 0):
+            if narrow_state:
+                return t
             # some lane may be past the headroom: an active one stops the block here (an
             # idle one, which does not tick, does not)
             for i in range(n_cells):
@@ -906,7 +1022,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
                         overflow[blk, 1] = i
                         overflow[blk, 2] = b0 + l
             if overflow[blk, 0] >= 0 or headroom < 0:
-                return
+                return -1
         # 2. electrode input: the lanes of each electrode-fired cell (a set per lane),
         #    then one masked push of its out-weights into the targets' unfired lanes
         # Per event an OR of its lanes into the cell's bits; a cell joins the union when its
@@ -949,6 +1065,7 @@ def _block_ticks(a, blk, b0, n_lanes, n_inst, thr, room, can_fire, in_ptr, in_pr
             for l in range(n_lanes):
                 for i in range(n_cells):
                     rec_fired[t, b0 + l, i] = (fired[i] >> l) & 1
+    return -1
 
 
 def run_busbice(acc, *args):
