@@ -654,6 +654,62 @@ def drive_pair(x, y, th, ch, sh, v, w, xo, yo, tho, cho, sho, v_cmd, w_cmd, dura
     return x, y, th, ch, sh, v, w, False, gap_lb, xo, yo, tho, cho, sho, v, w
 
 
+@njit(cache=True)
+def drive_shadow(x, y, th, ch, sh, v, w, xo, yo, v_cmd, w_cmd, duration, vmax, wmax, av, aw, radius, circles,
+                 segments, gap_lb, ramp_tol, slide_mu):
+    """:func:`drive_pair` for an odometry whose heading is the body's as well as its
+    velocity (its heading th, cos ch and sin sh the same values: so it is until a wall first
+    stops the robot, ~20% of the robots after 600 s of the paper's set-up): then each
+    sub-step's arc is the same for both too (the same operations on the same values), so it
+    is taken once and the odometry's position (xo, yo) moves by the body's increments; after
+    a contact each goes on alone as in drive_pair. Bit for bit drive_pair with
+    (tho, cho, sho) = (th, ch, sh), for one arc per sub-step instead of two. Returns what
+    drive_pair returns."""
+    vc = min(max(v_cmd, -vmax), vmax)
+    wc = min(max(w_cmd, -wmax), wmax)
+    h_both, h_turn, h_line = _ramp_steps(v, w, vc, wc, av, aw)
+    t_left = duration
+    contact = False
+    while t_left > 0.0:
+        h, v, w, v1, w1, vm, wm, h_both, h_turn, h_line = _sub_step(v, w, vc, wc, av, aw, t_left, h_both, h_turn,
+                                                                    h_line, ramp_tol)
+        dx, dy, ch1, sh1 = arc_step(vm, wm, h, ch, sh)
+        if abs(vm) * h > MIN_TRAVEL_M:
+            xo += dx
+            yo += dy
+        x, y, contact, gap_lb = _walled_step(x, y, th, ch, sh, vm, wm, h, dx, dy, radius, circles, segments,
+                                             gap_lb, slide_mu)
+        th += wm * h
+        ch = ch1
+        sh = sh1
+        t_left -= h
+        w = w1
+        if contact:
+            # the wall parts them: each drives the rest of the call on its own
+            vo = v1
+            if slide_mu < 0.0:
+                v1 = 0.0
+            tho = th
+            cho = ch
+            sho = sh
+            x, y, th, ch, sh, v, w, contact, gap_lb = _drive_rest(
+                x, y, th, ch, sh, v1, w1, vc, wc, t_left, contact, h_both, h_turn, h_line, av, aw, radius, circles,
+                segments, gap_lb, ramp_tol, slide_mu)
+            xo, yo, tho, cho, sho, vo, wo, _c, _g = _drive_rest(
+                xo, yo, tho, cho, sho, vo, w1, vc, wc, t_left, not contact, h_both, h_turn, h_line, av, aw, radius,
+                circles[:0], segments[:0], np.inf, ramp_tol, slide_mu)
+            return x, y, th, ch, sh, v, w, True, gap_lb, xo, yo, tho, cho, sho, vo, wo
+        v = v1
+    return x, y, th, ch, sh, v, w, False, gap_lb, xo, yo, th, ch, sh, v, w
+
+
+@njit(cache=True, inline="always")
+def same_float(a, b):
+    """a and b the same float64 value, signed zeros told apart (a == b alone takes -0.0 for
+    0.0; the kernels' results would then differ in a zero's sign)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
+
+
 @njit(cache=True, inline="always")
 def wrap_angle(a):
     """a wrapped into [-pi, pi)."""
@@ -780,8 +836,10 @@ __all__ = [
     "arc_step",
     "drive",
     "drive_pair",
+    "drive_shadow",
     "integrate",
     "limits_array",
+    "same_float",
     "slide_along",
     "slide_friction",
     "sweep",

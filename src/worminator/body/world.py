@@ -38,7 +38,9 @@ from worminator.body.kinematics import (
     check_ramp_tolerance,
     drive,
     drive_pair,
+    drive_shadow,
     limits_array,
+    same_float,
     slide_friction,
     store_pose,
 )
@@ -475,20 +477,26 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
         t_left = dt
         while t_left > 0.0:
             vc, wc, d = next_piece(i, prog, t_left)
-            if vo == vi and wo == wi:
-                # the odometry's velocity still the body's (always so until a wall first
-                # stops the robot, and again once both reach the same command): one drive
-                # for both, whose sub-steps they share
-                xi, yi, th, ch, sh, vi, wi, hit, gap, xo, yo, tho, cho, sho, vo, wo = drive_pair(
-                    xi, yi, th, ch, sh, vi, wi, xo, yo, tho, cho, sho, vc, wc, d, vmax, wmax, av, aw, radius,
-                    circles, segments, gap, ramp_tol, slide_mu)
-            else:
+            if not (vo == vi and wo == wi):
                 xi, yi, th, ch, sh, vi, wi, hit, gap = drive(xi, yi, th, ch, sh, vi, wi, vc, wc, d, vmax, wmax, av, aw,
                                                              radius, circles, segments, gap, ramp_tol, slide_mu)
                 # the wheels' own record of the same command: no walls, so it never stops
                 xo, yo, tho, cho, sho, vo, wo, _hit, _gap = drive(xo, yo, tho, cho, sho, vo, wo, vc, wc, d, vmax,
                                                                   wmax, av, aw, radius, no_circles, no_segments,
                                                                   np.inf, ramp_tol, -1.0)
+            elif same_float(tho, th) and same_float(cho, ch) and same_float(sho, sh):
+                # the odometry's heading the body's too (until a wall first stops the
+                # robot): one arc per sub-step for both
+                xi, yi, th, ch, sh, vi, wi, hit, gap, xo, yo, tho, cho, sho, vo, wo = drive_shadow(
+                    xi, yi, th, ch, sh, vi, wi, xo, yo, vc, wc, d, vmax, wmax, av, aw, radius, circles, segments,
+                    gap, ramp_tol, slide_mu)
+            else:
+                # the odometry's velocity still the body's (always so until a wall first
+                # stops the robot, and again once both reach the same command): one drive
+                # for both, whose sub-steps they share
+                xi, yi, th, ch, sh, vi, wi, hit, gap, xo, yo, tho, cho, sho, vo, wo = drive_pair(
+                    xi, yi, th, ch, sh, vi, wi, xo, yo, tho, cho, sho, vc, wc, d, vmax, wmax, av, aw, radius,
+                    circles, segments, gap, ramp_tol, slide_mu)
             hit_any = hit_any or hit
             t_left -= d
         store_pose(i, xi, yi, th, ch, sh, vi, wi, x, y, heading, cos_h, sin_h, v, w)
