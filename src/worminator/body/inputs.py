@@ -77,15 +77,17 @@ def float_array(a, n: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def bool_mask(a, n: int) -> np.ndarray:
-    """(n,) bool from a bool or (n,); a contiguous bool array passes through uncopied."""
+def bool_mask(a, n: int, what: str = "mask") -> np.ndarray:
+    """(n,) bool from a bool or (n,); a contiguous bool array passes through uncopied.
+    ``what`` names the argument in the ConfigError for a wrong shape (the worlds' act and
+    set_pose masks, the motor map's ``mask`` and ``food_tick``)."""
     if type(a) is np.ndarray and a.dtype == np.bool_ and a.shape == (n,) and a.flags.c_contiguous:
         return a
     arr = np.asarray(a)
     if arr.ndim == 0:
         return np.full(n, bool(arr), np.bool_)
     if arr.shape != (n,):
-        raise ConfigError(f"mask must be shape ({n},), got {arr.shape}")
+        raise ConfigError(f"{what} must have shape ({n},), got {arr.shape}")
     return np.ascontiguousarray(arr, np.bool_)
 
 

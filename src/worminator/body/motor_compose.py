@@ -35,11 +35,7 @@ import numpy as np
 from numba import njit
 
 from worminator.body import motor_map as _motor_map
-from worminator.body import mujoco_world as _mujoco_world
-from worminator.body import world as _world
-
-globals().update({{k: v for k, v in vars(_world).items() if not k.startswith("__")}})
-globals().update({{k: v for k, v in vars(_mujoco_world).items() if not k.startswith("__")}})
+{imports}
 KIND_LAW = _motor_map.KIND_LAW
 normal = _motor_map.normal
 set_command = _motor_map.set_command
@@ -83,11 +79,42 @@ def start_kernel(kind, p, fv, fw, left, right, food, mask, z, prog):
 '''
 
 
+#: names the generated module's head defines itself (the law-aware start_noisy_program
+#: among them: the copied kernels must call it, not the bundled one they import)
+_HEAD_NAMES = frozenset(("np", "njit", "_motor_map", "KIND_LAW", "normal", "set_command", "_builtin_start",
+                         "_law_command", "start_noisy_program", "start_kernel", "_COMMAND"))
+
+
+def _imports(kernels) -> str:
+    """``from MODULE import NAME, ...`` lines for the module-level names the copied
+    kernels' source reads (their code's global names that their own module holds), less
+    the head's own; each from the kernel's module, so a copy sees what the original sees.
+    A name two kernels take from different objects is a ConfigError (one module cannot
+    hold both)."""
+    from worminator.errors import ConfigError
+
+    taken: dict[str, tuple[str, object]] = {}
+    for func in kernels:
+        module = inspect.getmodule(func)
+        own = vars(module)
+        for name in func.__code__.co_names:
+            if name in own and name not in _HEAD_NAMES:
+                prev = taken.setdefault(name, (module.__name__, own[name]))
+                if prev[1] is not own[name]:
+                    raise ConfigError(f"motor_compose: {name!r} is a different object in {prev[0]} and "
+                                      f"{module.__name__}; the generated act module cannot hold both")
+    by_module: dict[str, list[str]] = {}
+    for name, (mod, _obj) in taken.items():
+        by_module.setdefault(mod, []).append(name)
+    return "\n".join(f"from {mod} import {', '.join(sorted(names))}" for mod, names in sorted(by_module.items()))
+
+
 def generate_source(law: MotorLaw) -> str:
     from worminator.body import mujoco_world, world
 
-    return (_HEAD.format(name=law.name) + inspect.getsource(world.act_kernel.py_func) + "\n\n"
-            + inspect.getsource(mujoco_world.start_programs.py_func))
+    kernels = (world.act_kernel.py_func, mujoco_world.start_programs.py_func)
+    return (_HEAD.format(name=law.name, imports=_imports(kernels)) + inspect.getsource(kernels[0]) + "\n\n"
+            + inspect.getsource(kernels[1]))
 
 
 def compose_law(law: MotorLaw):

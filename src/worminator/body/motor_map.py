@@ -63,6 +63,7 @@ from worminator.body.config import (
     load_config,
     parse_toml,
 )
+from worminator.body.inputs import bool_mask
 from worminator.body.robots import RobotProfile
 from worminator.body.streams import normal
 from worminator.errors import ConfigError
@@ -521,14 +522,10 @@ def _vec(a, n: int, what: str) -> np.ndarray:
 
 
 def _mask(a, n: int, what: str, default: bool) -> np.ndarray:
+    """(n,) bool: ``default`` everywhere for None, else :func:`~worminator.body.inputs.bool_mask`."""
     if a is None:
         return np.full(n, default, np.bool_)
-    arr = np.asarray(a)
-    if arr.ndim == 0:
-        return np.full(n, bool(arr), np.bool_)
-    if arr.shape != (n,):
-        raise ConfigError(f"{what} must have shape ({n},), got {arr.shape}")
-    return np.ascontiguousarray(arr, np.bool_)
+    return bool_mask(a, n, what)
 
 
 # -- kernels ------------------------------------------------------------------------------
