@@ -129,3 +129,42 @@ def require_loop_memory(robots_flag: str, n_robots: int, n_cells: int, n_ticks: 
         over = f"{robots_flag} {n_robots}" + (f" for {n_ticks} brain ticks ({duration_flag})" if n_ticks else "")
         raise ConfigError(f"{over} needs at least {need / 2**30:,.1f} GiB of memory, more than this machine's "
                           f"{have / 2**30:,.1f} GiB; run fewer robots" + (" or a shorter run" if n_ticks else ""))
+
+
+_PLUGIN_FILES: dict[str, object] = {}
+
+
+def load_plugin_files(flag: str, paths) -> None:
+    """Import each Python file in ``paths`` once per process: a plug-in that registers a
+    sensor, a motor law or map, a robot, a neuron model... (docs/body.md "Writing a
+    sensor"), so that the names it registers work in the flags after it. ConfigError, one
+    line naming ``flag`` and the file, when one is missing or fails to import."""
+    import hashlib
+    import importlib.util
+    import sys
+
+    for raw in paths or ():
+        file = Path(raw).expanduser()
+        if file.suffix != ".py":
+            raise ConfigError(f"{flag} {raw}: expected a Python file ending in .py")
+        if not file.is_file():
+            raise ConfigError(f"{flag} {raw}: no such file")
+        key = str(file.resolve())
+        if key in _PLUGIN_FILES:
+            continue
+        # a name stable across processes: numba's cache of the file's kernels (cache=True)
+        # names their module, and a later process must import the same name. The file's
+        # stem, as `import my_light` names it in Python (docs/body.md), where that is free
+        name = file.stem
+        if not name.isidentifier() or name in sys.modules:
+            name = "worminator_plugin_" + hashlib.sha1(key.encode()).hexdigest()[:16]
+        spec = importlib.util.spec_from_file_location(name, file)
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        try:
+            spec.loader.exec_module(module)
+        except Exception as exc:  # the user's file: any error is told in one line, naming it
+            del sys.modules[name]
+            text = " ".join(str(exc).split())
+            raise ConfigError(f"{flag} {raw} failed to import: {type(exc).__name__}: {text}") from None
+        _PLUGIN_FILES[key] = module

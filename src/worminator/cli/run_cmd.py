@@ -10,6 +10,7 @@ from worminator.cli.common import (
     add_source_argument,
     brain_period_s,
     check_file_flags,
+    load_plugin_files,
     load_source,
     require_at_least,
     require_duration,
@@ -66,13 +67,27 @@ def register(sub) -> None:
     p.add_argument("--nwb", action="store_true",
                    help="also write DIR/trajectories.nwb (Neurodata Without Borders; needs worminator[nwb]); "
                         "with --replay, the replayed run's, beside RUN.parquet unless --out is given")
+    p.add_argument("--load", action="append", default=[], metavar="FILE.py",
+                   help="import a plug-in file first (a sensor, motor law, robot... that registers itself: "
+                        "docs/body.md 'Writing a sensor'), so its names work in --sensors, --motor-map, --robot; "
+                        "repeatable; give it to --replay too")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _body_flag(flag: str, value, load) -> None:
+    """``load(value)``; a ConfigError again naming ``flag`` (file errors start with the file)."""
+    try:
+        load(value)
+    except ConfigError as exc:
+        text = str(value)
+        raise ConfigError(f"{flag} {exc}" if str(exc).startswith(text) else f"{flag} {text}: {exc}") from None
 
 
 def run(args) -> int:
     from worminator.loop import ClosedLoop, LoopConfig
 
+    load_plugin_files("--load", args.load)  # before any name it registers is looked up
     if args.replay is not None:
         return _replay(args)
     if args.out is None:
@@ -90,7 +105,14 @@ def run(args) -> int:
     try:
         load_sensor_map(args.sensor_map)
     except ConfigError as exc:
-        raise ConfigError(f"--sensors: {exc}") from None
+        hint = ("; a sensor written in a file of its own is loaded with --load FILE.py"
+                if "no sensor named" in str(exc) and not args.load else "")
+        raise ConfigError(f"--sensors: {exc}{hint}") from None
+    from worminator.body.motor_map import load_motor_map
+    from worminator.body.robots import load_robot
+
+    _body_flag("--robot", args.robot, load_robot)
+    _body_flag("--motor-map", args.motor_map, load_motor_map)
     if args.nwb:
         from worminator.export.nwb import require_pynwb
 
@@ -144,6 +166,9 @@ def run(args) -> int:
         # a stopped run keeps the periods it completed (busbice's overflow, a diverged brain)
         done = getattr(exc, "trajectories", None)
         if done is None or not done.n_ticks:
+            if "need integer weights" in str(exc):  # which input, and what to do
+                raise SimulationError(f"{exc}: SOURCE {args.source or 'celegans'} has fractional weights; run it "
+                                      "with a continuous model (--model lif, graded, izhikevich, hh)") from None
             raise
         args.out.mkdir(parents=True, exist_ok=True)
         path = done.save(args.out / "trajectories.partial.parquet")
@@ -229,7 +254,13 @@ def _replay(args) -> int:
         folder = args.out if args.out is not None else args.replay.parent
         nwb_path = writable_folder("--out", folder) / (
             "trajectories.nwb" if args.out is not None else args.replay.with_suffix(".nwb").name)
-    saved, loop = replay_loop(args.replay)
+    try:
+        saved, loop = replay_loop(args.replay)
+    except ConfigError as exc:
+        if "no sensor named" not in str(exc) or args.load:
+            raise
+        raise ConfigError(f"{exc}; a sensor written in a file of its own is loaded with --load FILE.py, "
+                          "as in the run") from None
     again = loop.run(saved.t_s[-1] if saved.n_ticks else 0.0)
     same = saved.equals(again)
     print(f"replayed {args.replay}: {saved.n_robots} robots, {saved.t_s[-1] if saved.n_ticks else 0:.1f} s: "

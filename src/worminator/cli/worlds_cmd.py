@@ -11,6 +11,8 @@ from worminator.errors import ConfigError
 
 def register(sub) -> None:
     p = sub.add_parser("worlds", help="list the worlds `worminator run --world` accepts")
+    p.add_argument("worlds", nargs="*", metavar="WORLD",
+                   help="only these worlds: bundled names or .toml files of your own (default: every bundled one)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.add_argument("--plot", type=Path, default=None, metavar="DIR",
                    help="also draw each world (walls, field heat map, start pose, goal) as DIR/<name>.png")
@@ -63,7 +65,10 @@ def _walls_text(walls: dict) -> str:
 def run(args) -> int:
     from worminator.body.arena import arena_names, load_arena
 
-    worlds = [load_arena(n) for n in arena_names()]
+    given = list(getattr(args, "worlds", None) or [])
+    worlds = [load_world("WORLD", w) for w in given] if given else [load_arena(n) for n in arena_names()]
+    # a figure's file is named by the world's name (a file's: its stem when it has none)
+    names = [a.name or Path(w).stem for a, w in zip(worlds, given, strict=True)] if given else list(arena_names())
     infos = [world_info(a) for a in worlds]
     written = []
     if args.plot is not None:
@@ -76,7 +81,7 @@ def run(args) -> int:
         # drawn with the default robot and scanner of `worminator run`
         radius_m = load_robot("turtlebot3_burger").radius_m
         range_m = load_scanner("lds01").range_max_m
-        for name, arena in zip(arena_names(), worlds, strict=True):
+        for name, arena in zip(names, worlds, strict=True):
             written += plot_world(arena, args.plot / name, radius_m, range_m)
     if args.json:
         print(json.dumps(infos, indent=2))
