@@ -40,7 +40,12 @@ def run(args) -> int:
     counts = summary.get("source_counts")
     if counts:  # what the file held before parallel connections were summed into edges
         details = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in counts.items() if k != "connections" and v)
-        print(f"  file:   {counts.get('connections')} connections ({details}), merged into {summary['edges']} edges")
+        notes = [note for key, note in (("inhibitory", "inhibitory: of negative sign, among the others"),
+                                        ("electrical", "a gap junction is an edge each way"))
+                 if counts.get(key)]
+        notes = f" ({'; '.join(notes)})" if notes else ""
+        print(f"  file:   {counts.get('connections')} connections ({details}), merged into {summary['edges']} edges"
+              + notes)
     if summary["edges"]:
         kind = "integer" if summary["weight_is_integer"] else "real"
         print(f"  weights: {kind}, {summary['weight_min']:g} .. {summary['weight_max']:g}")
