@@ -324,7 +324,119 @@ def _integrate(spec: ModelSpec, src=_in_state, dst=_in_state) -> str:
     turns into a masked store: vmaskmovpd, microcoded and slow on AMD Zen)."""
     own = [s.name for s in spec.state]
     pm = [p.name for p in spec.params]
-    lines = [f"x_{n} = {src(n, 'i')}" for n in own]
+    lines = [f"x_{n} = {src(n, 'i')}" for n in own] + _inputs(spec)
+    step_args = ", ".join([f"x_{n}" for n in own] + ["i_in"] + [f"P_{n}[i]" for n in pm] + ["dt_ms"])
+    # branch-free, so that LLVM vectorises the loop over a row of cells: every cell steps and
+    # a refractory one keeps its old state (a select: the same numbers as not stepping it)
+    lines += [f"r_left = {src('refractory_left', 'i')}", "live = r_left <= 0", f"r_new = _step({step_args})"]
+    lines += [f"{dst(n, 'i')} = _select(live, r_new[{k}], x_{n})" for k, n in enumerate(own)]
+    lines.append(f"{dst('refractory_left', 'i')} = _select(live, r_left, r_left - 1)")
+    if spec.spiking is not None:
+        th_args = ", ".join([f"r_new[{k}]" for k in range(len(own))] + [f"P_{n}[i]" for n in pm])
+        lines.append(f"fire_i = live & P_can_fire[i] & _threshold({th_args})")
+    else:
+        lines.append("fire_i = False")
+    return "\n".join(lines)
+
+
+def _free_written(spec: ModelSpec) -> frozenset[str]:
+    """The own state variables that the free path's phase 1 leaves in the ``n_`` rows (the
+    rest stay in ``c_``, unchanged by the step)."""
+    own = [s.name for s in spec.state]
+    if not spec.step_stages:
+        return frozenset(own)
+    return frozenset(n for g in spec.step_stages for n in g.writes)
+
+
+def _integrate_free(spec: ModelSpec) -> list[str]:
+    """The fused kernel's phase 1 where no cell of the instance can be refractory (see
+    ``free`` in the template): the loop bodies (cell ``i``), one per stage of
+    ``spec.step_stages`` (or one of ``step``), the last setting ``fires[i]``. A stage stores
+    to ``n_`` only the variables it writes and reads each where it was last written
+    (``c_`` before any stage wrote it). The input: recomputed per stage where computing it
+    changes nothing (a delta input), else computed once and kept in ``i_row``. No selects:
+    every cell steps (a live cell's select took the stepped values)."""
+    own = [s.name for s in spec.state]
+    pm = [p.name for p in spec.params]
+    if spec.step_stages:
+        stages = [(f"_stage{k}", tuple(g.writes)) for k, g in enumerate(spec.step_stages)]
+    else:
+        stages = [("_step", tuple(own))]
+    pure_input = spec.synapse.kind == "delta"
+    at = dict.fromkeys(own, _in_row)
+    bodies = []
+    for k, (fn, writes) in enumerate(stages):
+        lines = [f"x_{n} = {at[n](n, 'i')}" for n in own]
+        if k == 0 or pure_input:
+            lines += _inputs(spec)
+            if len(stages) > 1 and not pure_input:
+                lines.append("i_row[i] = i_in")
+        else:
+            lines.append("i_in = i_row[i]")
+        args = ", ".join([f"x_{n}" for n in own] + ["i_in"] + [f"P_{n}[i]" for n in pm] + ["dt_ms"])
+        lines.append(f"r_new = {fn}({args})")
+        lines += [f"{_in_next(n, 'i')} = r_new[{q}]" for q, n in enumerate(own) if n in writes]
+        at.update(dict.fromkeys(writes, _in_next))
+        if k == len(stages) - 1:
+            if spec.spiking is not None:
+                th_args = ", ".join([f"r_new[{q}]" for q in range(len(own))] + [f"P_{n}[i]" for n in pm])
+                lines += [f"fire_i = P_can_fire[i] & _threshold({th_args})", "fires[i] = fire_i"]
+            else:
+                lines.append("fires[i] = False")
+        bodies.append("\n".join(lines))
+    return bodies
+
+
+def _check_stages(spec: ModelSpec) -> None:
+    """ConfigError where a stage, called as Python on the model's defaults, returns a
+    variable it does not declare in ``writes`` as anything but the very object it got (so
+    the composer would drop a change). A stage that cannot run as Python is not checked."""
+    from worminator.errors import ConfigError
+
+    if not spec.step_stages:
+        return
+    own = [s.name for s in spec.state]
+    pvals = [float(p.default) if not callable(p.default) else 0.5 for p in spec.params]
+    x = [float(s.rest) if not callable(s.rest) else -1.25 for s in spec.state]
+    x = [v + 0.123456789 * (k + 1) for k, v in enumerate(x)]  # distinct float objects
+    for k, g in enumerate(spec.step_stages):
+        fn = getattr(g.fn, "py_func", g.fn)
+        args = [*x, 0.75, *pvals, 0.1]
+        try:
+            out = fn(*args)
+        except Exception:  # noqa: BLE001 - numba-only code: not checkable here
+            return
+        for q, n in enumerate(own):
+            if n not in g.writes and out[q] is not args[q]:
+                raise ConfigError(f"model {spec.name!r}: step stage {k} changes {n!r} but does not declare it "
+                                  "in its writes")
+        x = [float(v) for v in out]
+
+
+def _fire_free(spec: ModelSpec) -> str:
+    """The free path's arrival: ``fire_i`` recomputed from the stepped state (the threshold
+    of the same values, so the flag phase 1 stored), a compare instead of widening a byte."""
+    if spec.spiking is None:
+        return "fire_i = False"
+    src = _free_src(spec)
+    args = ", ".join([src(s.name, "i") for s in spec.state] + [f"P_{p.name}[i]" for p in spec.params])
+    return f"fire_i = P_can_fire[i] & _threshold({args})"
+
+
+def _free_src(spec: ModelSpec):
+    """Where the free path's arrival reads a cell's state after phase 1."""
+    written = _free_written(spec)
+
+    def src(name: str, cell: str) -> str:
+        return (_in_next if name in written else _in_row)(name, cell)
+
+    return src
+
+
+def _inputs(spec: ModelSpec) -> list[str]:
+    """Per-cell lines (b, i bound, the own state in ``x_name``) that set ``i_in``, the input
+    current of the step, and advance the input kind's own state (decays)."""
+    lines = []
     kind = spec.synapse.kind
     if kind == "delta":
         lines.append("i_in = S_i_ext[b, i]")
@@ -348,24 +460,14 @@ def _integrate(spec: ModelSpec, src=_in_state, dst=_in_state) -> str:
         raise NotImplementedError(kind)
     if spec.gap is not None or spec.graded is not None:
         lines.append("i_in = i_in + cpl[i]")
-    step_args = ", ".join([f"x_{n}" for n in own] + ["i_in"] + [f"P_{n}[i]" for n in pm] + ["dt_ms"])
-    # branch-free, so that LLVM vectorises the loop over a row of cells: every cell steps and
-    # a refractory one keeps its old state (a select: the same numbers as not stepping it)
-    lines += [f"r_left = {src('refractory_left', 'i')}", "live = r_left <= 0", f"r_new = _step({step_args})"]
-    lines += [f"{dst(n, 'i')} = _select(live, r_new[{k}], x_{n})" for k, n in enumerate(own)]
-    lines.append(f"{dst('refractory_left', 'i')} = _select(live, r_left, r_left - 1)")
-    if spec.spiking is not None:
-        th_args = ", ".join([f"r_new[{k}]" for k in range(len(own))] + [f"P_{n}[i]" for n in pm])
-        lines.append(f"fire_i = live & P_can_fire[i] & _threshold({th_args})")
-    else:
-        lines.append("fire_i = False")
-    return "\n".join(lines)
+    return lines
 
 
-def _apply(spec: ModelSpec, src=_in_state, dst=_in_state) -> str:
+def _apply(spec: ModelSpec, src=_in_state, dst=_in_state, free: bool = False) -> str:
     """Per-cell phase 3 (b, i, amt = arrived weight, fire_i bound): arrival, reset. The own
     state and refractory count are read at ``src`` and written at ``dst`` (as in
-    :func:`_integrate`); the input kind's state stays in its (B, N) arrays."""
+    :func:`_integrate`); the input kind's state stays in its (B, N) arrays. ``free``: no
+    cell can be refractory (the fused kernel sets a fired cell's count with its spike)."""
     own = [s.name for s in spec.state]
     pm = [p.name for p in spec.params]
     kind = spec.synapse.kind
@@ -393,11 +495,12 @@ def _apply(spec: ModelSpec, src=_in_state, dst=_in_state) -> str:
         args = ", ".join([f"y_{n}" for n in own] + [f"P_{n}[i]" for n in pm])
         lines.append(f"r_new = _reset({args})")
         lines += [f"{dst(n, 'i')} = _select(fire_i, r_new[{k}], y_{n})" for k, n in enumerate(own)]
-        lines.append(f"{dst('refractory_left', 'i')} = _select(fire_i, P_refractory_ticks[i] - 1, "
-                     f"{src('refractory_left', 'i')})")
+        if not free:
+            lines.append(f"{dst('refractory_left', 'i')} = _select(fire_i, P_refractory_ticks[i] - 1, "
+                         f"{src('refractory_left', 'i')})")
     else:
         lines += [f"{dst(n, 'i')} = y_{n}" for n in own]
-        if src is not dst:
+        if src is not dst and not free:
             lines.append(f"{dst('refractory_left', 'i')} = {src('refractory_left', 'i')}")
     return "\n".join(lines)
 
@@ -478,9 +581,17 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
     # every per-cell parameter the same (bit for bit) in every cell: the cell loops read
     # each as one scalar (the same values, so the same numbers) instead of an array per cell
 {uniform_check4}
+    i_row = np.zeros(n_cells, dtype=np.float64)  # a tick's input current, between stages
     for b in range(b_lo, b_hi):
         for i in range(n_cells):
 {load_rows12}
+        # free: no cell of instance b can be refractory in this call (none is at its start,
+        # and a reset leaves at most 0 ticks): every cell steps every tick, so the selects
+        # on refractoriness keep nothing, and the loops drop them (and the count: a fired
+        # cell's is set with its spike below, the value the reset's select gives it)
+        free = uniform and p_refractory_ticks <= 1
+        for i in range(n_cells):
+            free = free and c_refractory_left[i] <= 0
         for t in range(n_ticks):
             if active.shape[0] > 0 and not active[t, b]:
                 if motor.shape[0] > 0:
@@ -496,7 +607,9 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                 c_{primary}[clamp_cell[k]] = clamp_val[k]
             # 1-2. couplings (gap junctions, graded), integrate, threshold
 {couple12}
-            if uniform:
+            if free:
+{integrate_free16}
+            elif uniform:
                 for i in range(n_cells):
 {integrate_u16}
                     fires[i] = fire_i
@@ -528,7 +641,22 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
                 for e in range(np.uint64(indptr[s]), np.uint64(indptr[s + _U1])):
                     stim[np.uint64(post[e])] += weight[e]
             # 3-4. arrival, reset, refractory period
-            if uniform:
+            if free and n_stim == 0:
+                # no electrode set this tick: stim holds +0.0 in every cell (it was zeroed,
+                # and nothing added), so syn[i] + 0.0 is syn[i] + stim[i], without reading it
+                for i in range(n_cells):
+                    amt = syn[i] + 0.0
+                    syn[i] = 0.0
+{fire_free20}
+{apply_free20}
+            elif free:
+                for i in range(n_cells):
+                    amt = syn[i] + stim[i]
+                    syn[i] = 0.0
+                    stim[i] = 0.0
+{fire_free20}
+{apply_free20}
+            elif uniform:
                 for i in range(n_cells):
                     amt = syn[i] + stim[i]
                     syn[i] = 0.0
@@ -549,6 +677,8 @@ def run_range(b_lo, b_hi, {sig}, indptr, post, weight, shared_ptr, shared_cell, 
             for k in range(n_fired):
                 j = fired_list[k]
                 spike_count[b, j] += 1
+                if free:
+                    c_refractory_left[j] = p_refractory_ticks - 1
                 n_left += side[j, 0]
                 n_right += side[j, 1]
                 if rec_spikes.shape[0] > 0:
@@ -624,6 +754,10 @@ def generate_source(spec: ModelSpec) -> str:
         uniform_check4=ind(_uniform_check(spec), 4),
         integrate16=ind(f_integrate, 20), integrate_u16=ind(_scalar_params(f_integrate, cells), 20),
         apply20=ind(f_apply, 20), apply_u20=ind(_scalar_params(f_apply, cells), 20),
+        integrate_free16=ind("\n".join("for i in range(n_cells):\n" + ind(_scalar_params(body, cells), 4)
+                                        for body in _integrate_free(spec)), 16),
+        apply_free20=ind(_scalar_params(_apply(spec, _free_src(spec), _in_row, free=True), cells), 20),
+        fire_free20=ind(_scalar_params(_fire_free(spec), cells), 20),
     )
 
 
@@ -653,6 +787,7 @@ def compose(spec: ModelSpec) -> ComposedKernels:
     tag = f"{spec.name}_{_digest(spec, source)}"
     if tag in _MEMO:
         return _MEMO[tag]
+    _check_stages(spec)
     safe = "".join(c if c.isalnum() else "_" for c in tag)
     from worminator.models.electrode_sets import electrode_set
 
@@ -660,6 +795,7 @@ def compose(spec: ModelSpec) -> ComposedKernels:
     attrs = {"_select": select, "_step": fns["step"], "_threshold": fns.get("threshold"), "_reset": fns.get("reset"),
              "_readout": fns.get("readout"), "_electrode_set": electrode_set, "_same_float": _same_float,
              "_same_exact": _same_exact, "_first": _first}
+    attrs.update({f"_stage{k}": g.fn for k, g in enumerate(spec.step_stages)})
     path = cache_dir() / f"{safe}.py"
     module = import_source(path, source, f"_worminator_composed_{safe}", attrs)
     for name in ("run_range", "phase_fire", "phase_update", "phase_readout"):

@@ -80,6 +80,16 @@ class Param:
 
 
 @dataclass(frozen=True)
+class Stage:
+    """A stage of a model's step (``ModelSpec.step_stages``): ``fn`` (``@njit``, step's
+    arguments and result) and ``writes``, the state variables it changes; it must return
+    every other one as it got it (the composer stores and reloads only what a stage writes)."""
+
+    fn: Callable
+    writes: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Spiking:
     """Threshold and reset (``@njit`` over one cell's scalars); ``refractory`` names the
     parameter (ms) of the refractory period, or None for none."""
@@ -289,8 +299,19 @@ class ModelSpec:
     #: hide it; each element's operations are unchanged, so the numbers are the same bits.
     #: A short step (izhikevich) runs slower with 2 (register spills), so it is per model.
     vector_interleave: int = 0
+    #: ``step`` cut into :class:`Stage`\ s (each ``@njit`` with step's arguments and result,
+    #: the state after the stage), whose composition is ``step``'s operations in ``step``'s
+    #: order (a model writes ``step`` as the calls of its stages, so they are the same by
+    #: construction); () for none. Where no cell can be refractory the composed fused kernel
+    #: runs each stage as its own loop over a row of cells: a long dependency chain per cell
+    #: (izhikevich: two quadratic half steps then u, ~20 dependent operations) is then a few
+    #: shorter ones, and more cells' chains fit in the CPU's scheduler at once. Same
+    #: operations on the same values, so the same numbers.
+    step_stages: tuple[Stage, ...] = ()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.step_stages, tuple) or not all(isinstance(g, Stage) for g in self.step_stages):
+            raise ConfigError(f"model {self.name!r}: step_stages must be a tuple of Stage")
         if not isinstance(self.vector_interleave, int) or not 0 <= self.vector_interleave <= 8:
             raise ConfigError(f"model {self.name!r}: vector_interleave must be an integer from 0 to 8, "
                               f"not {self.vector_interleave!r}")
@@ -307,6 +328,10 @@ class ModelSpec:
         if self.primary not in names:
             raise ConfigError(f"model {self.name!r}: primary {self.primary!r} is not one of its state variables")
         target = getattr(self.synapse, "var", None)
+        for g in self.step_stages:
+            if not set(g.writes) <= set(names):
+                raise ConfigError(f"model {self.name!r}: a step stage writes {sorted(set(g.writes) - set(names))}, "
+                                  "not state variables")
         if target is not None and target not in names:
             raise ConfigError(f"model {self.name!r}: synapse acts on {target!r}, not a state variable")
         if self.spiking and self.spiking.refractory and self.spiking.refractory not in [p.name for p in self.params]:
@@ -342,6 +367,8 @@ class ModelSpec:
             out["reset"] = self.spiking.reset
         if self.readout is not None:
             out["readout"] = self.readout
+        for k, g in enumerate(self.step_stages):
+            out[f"stage{k}"] = g.fn
         return out
 
     def source_text(self) -> str:

@@ -39,6 +39,7 @@ from worminator.models.contract import (
     ModelSpec,
     Param,
     Spiking,
+    Stage,
     StateVar,
     register_spec,
 )
@@ -55,18 +56,40 @@ PRESETS = {
 
 
 @njit(cache=True, inline="always")
-def step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms):
-    """One step of dt_ms: v bounded to [v_min_mv, v_peak_mv], two half steps of v, then u
-    with the new v."""
+def _half_step(v_mv, u, i_in, dt_ms):
+    half = 0.5 * dt_ms
+    return v_mv + half * (0.04 * v_mv * v_mv + 5.0 * v_mv + 140.0 - u + i_in)
+
+
+@njit(cache=True, inline="always")
+def bound_and_half_step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms):
+    """Stage 1 of ``step``: v bounded, then its first half step."""
     # the bound: a tick's arrivals (weight_scale * summed weights, up to ~1000 mV on the
     # bundled connectome) must not start the quadratic half steps far outside the model's
     # range, where v reaches ~1e7 mV and u, updated with it, runs to inf (then NaN)
     v_mv = min(max(v_mv, v_min_mv), v_peak_mv)
-    half = 0.5 * dt_ms
-    v_mv = v_mv + half * (0.04 * v_mv * v_mv + 5.0 * v_mv + 140.0 - u + i_in)
-    v_mv = v_mv + half * (0.04 * v_mv * v_mv + 5.0 * v_mv + 140.0 - u + i_in)
-    u = u + dt_ms * a * (b * v_mv - u)
-    return v_mv, u
+    return _half_step(v_mv, u, i_in, dt_ms), u
+
+
+@njit(cache=True, inline="always")
+def second_half_step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms):
+    """Stage 2 of ``step``: v's second half step."""
+    return _half_step(v_mv, u, i_in, dt_ms), u
+
+
+@njit(cache=True, inline="always")
+def recovery_step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms):
+    """Stage 3 of ``step``: u's Euler step with the new v."""
+    return v_mv, u + dt_ms * a * (b * v_mv - u)
+
+
+@njit(cache=True, inline="always")
+def step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms):
+    """One step of dt_ms: v bounded to [v_min_mv, v_peak_mv], two half steps of v, then u
+    with the new v (the three stages in turn: ``SPEC.step_stages``)."""
+    v_mv, u = bound_and_half_step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms)
+    v_mv, u = second_half_step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms)
+    return recovery_step(v_mv, u, i_in, a, b, c, d, v_peak_mv, v_min_mv, dt_ms)
 
 
 @njit(cache=True, inline="always")
@@ -96,6 +119,9 @@ SPEC = ModelSpec(
             Param("v_peak_mv", "mV", 30.0, "spike cut-off (and the upper bound of v at a step's start)"),
             Param("v_min_mv", "mV", -100.0, "lower bound of v at a step's start (NEST's V_min)")),
     step=step,
+    # the fused kernel's loops where no cell is refractory: one per stage (composer.py)
+    step_stages=(Stage(bound_and_half_step, ("v_mv",)), Stage(second_half_step, ("v_mv",)),
+                 Stage(recovery_step, ("u",))),
     spiking=Spiking(threshold, reset),
     # 3 mV per unit weight: the bundled connectome's sensory electrodes then reach its motor
     # neurons and drive a robot (at 1 mV the closed loop's muscles stay silent)
