@@ -75,3 +75,15 @@ def test_one_step_within_1e_12_of_the_exact_scheme():
         v1 = v_inf + (v - v_inf) * mpmath.exp(-dt * g / p["c_m"])
         for got, exact in zip(ours[:4], (v1, m1, h1, n1), strict=True):
             assert _rel(got, exact) <= 1e-12, f"step from v = {v}: {got!r} vs {mpmath.nstr(exact, 20)}"
+
+
+def test_power_rates_within_1e_13_on_a_dense_grid():
+    """beta_m, alpha_h and beta_n are f^40, f^36 and f^9 of one f = exp(-(v + 65) / 720)
+    (a power multiplies f's error): within the same 1e-13 relative over a wider, denser
+    grid than the test above (measured: 7.1e-15 at most)."""
+    worst = 0.0
+    for v in np.linspace(-150.0, 100.0, 2003):
+        ours, exact = rates(float(v)), _exact_rates(float(v))
+        for k in (1, 2, 5):
+            worst = max(worst, _rel(ours[k], exact[k]))
+    assert worst <= 1e-13, f"largest relative error {worst:.3g}"

@@ -68,3 +68,31 @@ def test_a_loop_of_vexp_is_vectorised():
     assert "call" not in "".join(line for line in asm.splitlines() if "exp" in line)  # no libm exp
     packed = len([m for m in asm.split() if m in ("mulpd", "vmulpd")])
     assert packed >= 6, f"vexp's loop is not vectorised ({packed} packed multiplies)"
+
+
+def test_edges_without_selects_round_as_libm():
+    """vexp clamps to [-746, 710] and lets 2^k overflow or underflow (no select of inf or 0):
+    every double from just below X_MAX to 710.5 and from -746.5 to just above X_MIN gives
+    libm's answer (inf, +0.0, or a finite value within 2 ulp), the neighbours of the edges
+    one by one."""
+    from worminator.models.vector_exp import X_MAX, X_MIN
+
+    def libm(v):
+        try:
+            return math.exp(v)
+        except OverflowError:
+            return math.inf
+
+    steps = np.arange(-3000, 3000)
+    x = np.concatenate([X_MAX + steps * np.spacing(X_MAX), X_MIN + steps * np.spacing(X_MIN),
+                        np.linspace(709.0, 710.5, 4001), np.linspace(-746.5, -744.0, 4001),
+                        np.array([710.0, -746.0, np.nextafter(710.0, 0.0), np.nextafter(-746.0, 0.0)])])
+    out = np.empty_like(x)
+    _exp_all(x, out)
+    ref = np.array([libm(float(v)) for v in x])
+    edge = ~np.isfinite(ref) | (ref == 0.0)
+    np.testing.assert_array_equal(out[edge], ref[edge])
+    assert np.all(np.isfinite(out[~edge])) and np.all(out[~edge] > 0.0)
+    err, _ = _ulp_error(x[~edge])
+    assert err.max() <= 2.0
+    assert np.signbit(out[ref == 0.0]).sum() == 0  # +0.0, not -0.0

@@ -57,8 +57,7 @@ _LN3_10 = math.log(3.0) / 10.0
 #: the rate exponents' divisors as multipliers (a multiply is a quarter of a division's latency
 #: on the cell's dependency chain; the product is within an ulp of the quotient)
 _INV_10 = 1.0 / 10.0
-_INV_18 = 1.0 / 18.0
-_INV_80 = 1.0 / 80.0
+_INV_720 = 1.0 / 720.0
 
 
 @njit(**_JIT)
@@ -74,20 +73,28 @@ def _scaled_vtrap10(c, x, e):
 def rates(v_mv):
     """(alpha_m, beta_m, alpha_h, beta_h, alpha_n, beta_n) in 1/ms at 6.3 C.
 
-    Three exponentials per v, not six (vexp: see models/vector_exp.py): exp(-(v+55)/10) and
-    exp(-(v+35)/10) are exp(-(v+40)/10) times exp(-1.5) and exp(0.5), exp(-(v+65)/20) is
-    exp(-(v+65)/80) to the 4th; each within a few ulp of its own exp."""
-    x_m = -(v_mv + 40.0)
-    u = v_mv + 65.0
+    Two exponentials per v, not six (vexp: see models/vector_exp.py). exp(-(v+40)/10) is
+    its own (alpha_m's and alpha_n's ``e - 1`` cancel near their singularities: an error of
+    e there is magnified), and exp(-(v+55)/10), exp(-(v+35)/10) are it times exp(-1.5) and
+    exp(0.5). The other three are powers of f = exp(-(v+65)/720): exp(-(v+65)/80) = f^9,
+    exp(-(v+65)/20) = f^36, exp(-(v+65)/18) = f^40 (five squarings, three multiplies: a
+    power multiplies f's relative error, ~40 x 1.7 ulp: 2e-14 relative at most, no
+    cancellation after them; tests/models/test_hh_rates.py asserts 1e-13). ``-40 - v`` is
+    ``-(v + 40)`` (the same rounding; only the sign of a zero differs, which vtrap's limit
+    does not see)."""
+    x_m = -40.0 - v_mv
     e10 = vexp(x_m * _INV_10)
-    e80 = vexp(u * -_INV_80)
-    e80_2 = e80 * e80
+    f = vexp((v_mv + 65.0) * -_INV_720)
+    f2 = f * f
+    f4 = f2 * f2
+    f8 = f4 * f4
+    f32 = (f8 * f8) * (f8 * f8)
     alpha_m = _scaled_vtrap10(0.1, x_m, e10)
-    beta_m = 4.0 * vexp(u * -_INV_18)
-    alpha_h = 0.07 * (e80_2 * e80_2)
+    beta_m = 4.0 * (f32 * f8)
+    alpha_h = 0.07 * (f32 * f4)
     beta_h = 1.0 / (e10 * _EXP_0_5 + 1.0)
-    alpha_n = _scaled_vtrap10(0.01, -(v_mv + 55.0), e10 * _EXP_M1_5)
-    beta_n = 0.125 * e80
+    alpha_n = _scaled_vtrap10(0.01, -55.0 - v_mv, e10 * _EXP_M1_5)
+    beta_n = 0.125 * (f8 * f)
     return alpha_m, beta_m, alpha_h, beta_h, alpha_n, beta_n
 
 
@@ -179,10 +186,11 @@ SPEC = ModelSpec(
     current_unit="uA/cm2",
     default_dt_s=25e-6,
     source="Hodgkin AL, Huxley AF (1952) J Physiol 117:500-544; rates as NEURON's hh.mod",
-    # the step is three vexp in series per cell, bound by their latency: two vectors of
-    # cells in flight (same bits; one thread, C. elegans graph, 300 steps: B=1 4.8 -> 3.3-4.1
-    # ms CPU, B=64 242-256 -> 199-202 ms)
-    vector_interleave=2,
+    # the step is three vexp in series per cell, bound by their latency: three vectors of
+    # cells in flight (same bits as 0 or 2). One thread, C. elegans graph, 300 steps, B=64
+    # (benchmarks/models_vs_brian2.py's input), rates with two vexp and vexp without its
+    # edge selects: 2 -> 3 gave 154 -> 129 ms CPU, 4 129 ms (more spills), 6 and 8 slower
+    vector_interleave=3,
 )
 
 MODEL = register_spec(SPEC)
