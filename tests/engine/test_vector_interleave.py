@@ -47,8 +47,9 @@ def _run(name, batch=6, n_ticks=120):
     return sim.state.copy(), np.asarray(sim.spike_count).copy(), res
 
 
-def test_hh_declares_two_vectors_in_flight():
-    assert spec_of(get_model("hh")).vector_interleave == 2
+def test_hh_declares_three_vectors_in_flight():
+    # three vectors of cells in flight hide the latency of hh's rate chain best (63895b0)
+    assert spec_of(get_model("hh")).vector_interleave == 3
 
 
 def test_interleaved_hh_gives_the_same_bits(hh_plain):
