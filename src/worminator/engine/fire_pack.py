@@ -80,6 +80,57 @@ def _fill_fire_events(tick, cell, inst, n_ticks, n_inst, shared_pos, shared_cell
             inst_pos[q] += 1
 
 
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _split_point(tick, inst, n_ticks, n_inst, mid, reach):
+    """The first k in mid..mid+reach-1 where events k-1 and k are both kept per-instance
+    events and k's (tick, instance) key is past k-1's, or -1: where two threads can count
+    the halves of an ordered array without sharing a key."""
+    for k in range(max(mid, 1), min(mid + reach, tick.shape[0])):
+        t0, b0, t1, b1 = tick[k - 1], inst[k - 1], tick[k], inst[k]
+        if 0 <= t0 < n_ticks and 0 <= t1 < n_ticks and 0 <= b0 < n_inst and 0 <= b1 < n_inst:
+            if t1 * n_inst + b1 > t0 * n_inst + b0:
+                return k
+    return -1
+
+
+#: events of one array from which pack_fire_events counts its two halves on two threads
+PARALLEL_COUNT_MIN = 1 << 19
+
+
+def _count_halves(t, b, n_ticks, n_instances, shared_ptr, inst_ptr, info):
+    """_count_fire_events of one large array as two halves on two threads, split where the
+    (tick, instance) key steps up; whether that gave the serial count. Only an ordered
+    array of per-instance events (a closed loop's or a time-major schedule: the case with
+    no fill pass) is counted this way: the halves then write disjoint inst_ptr slots. If
+    either half is unordered or holds shared events (its writes may have raced the other
+    half's), the counts are zeroed and False is returned, for a serial count."""
+    import numba
+
+    from worminator.models.simd import thread_pool
+
+    if t.size < PARALLEL_COUNT_MIN or numba.get_num_threads() < 2:
+        return False
+    mid = _split_point(t, b, n_ticks, n_instances, t.size // 2, 4096)
+    if mid < 0:
+        return False
+    second = info.copy()
+    second[3] = t[mid - 1] * n_instances + b[mid - 1]  # the first half's last key
+    future = thread_pool().submit(_count_fire_events, t[mid:], b[mid:], n_ticks, n_instances, shared_ptr, inst_ptr,
+                                  second)
+    _count_fire_events(t[:mid], b[:mid], n_ticks, n_instances, shared_ptr, inst_ptr, info)
+    future.result()
+    if info[0] or second[0] or not (info[2] and second[2]):
+        shared_ptr[:] = 0
+        inst_ptr[:] = 0
+        info[:] = (0, 0, 1, -1, 0, -1)
+        return False
+    info[1] += second[1]
+    info[3] = second[3]
+    info[4] += second[4]
+    info[5] = max(info[5], second[5])
+    return True
+
+
 def pack_fire_events(n_ticks, n_instances, events):
     """Same contract as electrodes.fire_csr, in two compiled passes (one when the events
     come as one array ordered by (tick, instance), as a closed loop makes them)."""
@@ -94,6 +145,8 @@ def pack_fire_events(n_ticks, n_instances, events):
         if not (t.shape == c.shape == b.shape):
             raise ConfigError("fire events: tick, cell and instance arrays must have the same length")
         arrays.append((t, c, b))
+        if len(events) == 1 and _count_halves(t, b, n_ticks, n_instances, shared_ptr, inst_ptr, info):
+            continue
         _count_fire_events(t, b, n_ticks, n_instances, shared_ptr, inst_ptr, info)
     n_shared, n_own, ordered, _, dropped, max_b = (int(x) for x in info)
     if max_b >= n_instances:

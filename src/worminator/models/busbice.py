@@ -684,6 +684,22 @@ def _run_busbice_lanes_range(
     Sums run in 16 bits when every cell's |in-weights| sum to less than 2**14 (so that
     network input plus electrode input stays below 2**15), else in the weights' dtype.
     """
+    _lanes_range(np.zeros(0, np.int64), blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _run_busbice_lanes_claimed(claim, n_blocks, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+    """_run_busbice_lanes_range over blocks 0..n_blocks-1 claimed one at a time from the
+    shared counter claim (1,) (zero before the call's first thread starts): the threads of
+    one call share the blocks as they go, so a thread the host holds back runs fewer of
+    them, where a fixed half each left the other thread idle until the slow one finished."""
+    _lanes_range(claim, 0, n_blocks, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+
+
+@nb.njit(cache=True, boundscheck=False, nogil=True)
+def _lanes_range(claim, blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow):
+    """The dispatch of _run_busbice_lanes_range: blocks blk_lo..blk_hi-1, or (claim (1,))
+    each block claimed from claim[0] up to blk_hi."""
     if sums_fit_int16(in_ptr, in_w) and accT.itemsize > 2 and active.shape[0] > 1:
         # several ticks: each block on an int16 copy while its values allow (the copy is
         # made anyway, see _lanes_blocks)
@@ -691,17 +707,26 @@ def _run_busbice_lanes_range(
                              in_split, out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells,
                              active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell,
                              inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor,
-                             overflow)
-    elif sums_fit_int16(in_ptr, in_w):
-        _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16), in_split,
-                      out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells, active,
-                      shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
-                      clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
-    else:
-        _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(accT.dtype), in_split,
-                      out_ptr, out_post, out_w.astype(accT.dtype), synchronous, left, right, reset_cells, active,
-                      shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell,
-                      clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+                             overflow, claim)
+        return
+    blk = _claim(claim) if claim.shape[0] else blk_lo
+    hi = blk + 1 if claim.shape[0] else blk_hi
+    while blk < blk_hi:
+        if sums_fit_int16(in_ptr, in_w):
+            _lanes_blocks(blk, hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(np.int16), in_split,
+                          out_ptr, out_post, out_w.astype(np.int16), synchronous, left, right, reset_cells, active,
+                          shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value,
+                          clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor, overflow)
+        else:
+            _lanes_blocks(blk, hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w.astype(accT.dtype),
+                          in_split, out_ptr, out_post, out_w.astype(accT.dtype), synchronous, left, right,
+                          reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell, inject_ptr, inject_cell,
+                          inject_value, clamp_cell, clamp_value, headroom, rec_cells, rec_state, rec_fired, motor,
+                          overflow)
+        if not claim.shape[0]:
+            break
+        blk = _claim(claim)
+        hi = blk + 1
 
 
 @nb.njit(cache=True, boundscheck=False, nogil=True)
@@ -819,11 +844,31 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
                     accT[i, cols[l]] = padded[i, l]
 
 
+@intrinsic
+def _claim(typingctx, counter):
+    """counter[0] += 1, atomically; the value before (the next block for the calling thread)."""
+    sig = types.int64(counter)
+
+    def codegen(context, builder, sig, args):
+        c_a = context.make_array(sig.args[0])(context, builder, args[0])
+        return builder.atomic_rmw("add", c_a.data, ir.Constant(_I64, 1), "monotonic")
+
+    return sig, codegen
+
+
+@nb.njit(cache=True, inline="always")
+def _next_block(claim, blk):
+    """The block to run after ``blk``: the next one claimed from claim[0] (shared by the
+    threads of one call: a thread the host holds back takes fewer blocks), or blk + 1 where
+    claim is empty (a fixed range)."""
+    return _claim(claim) if claim.shape[0] else blk + 1
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr,
                          out_post, out_w, synchronous, left, right, reset_cells, active, shared_ptr, shared_cell,
                          inst_ptr, inst_cell, inject_ptr, inject_cell, inject_value, clamp_cell, clamp_value, headroom,
-                         rec_cells, rec_state, rec_fired, motor, overflow):
+                         rec_cells, rec_state, rec_fired, motor, overflow, claim):
     """_lanes_blocks (always on a copy of each block) for int16 sums (in_w, out_w int16) and a
     wider state: a block whose every value v has |v| <= room16 ticks on an int16 copy, half
     the vector width of an int32 row in the threshold pass, the update and the pushes
@@ -879,7 +924,8 @@ def _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_pt
     padded = np.empty((n_cells, LANE_BLOCK), dtype=accT.dtype)
     pad16 = np.empty((n_cells, LANE_BLOCK), dtype=np.int16)
     cols = np.empty(LANE_BLOCK, dtype=np.int64)
-    for blk in range(blk_lo, blk_hi):
+    blk = _claim(claim) if claim.shape[0] else blk_lo
+    while blk < blk_hi:
         b0 = blk * LANE_BLOCK
         n_lanes = min(n_inst, b0 + LANE_BLOCK) - b0
         overflow[blk, 0] = -1
@@ -902,6 +948,7 @@ def _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_pt
                 for i in range(n_cells):
                     for l in range(n_lanes):
                         accT[i, cols[l]] = pad16[i, l]
+                blk = _next_block(claim, blk)
                 continue
             for i in range(n_cells):
                 for l in range(LANE_BLOCK):
@@ -918,6 +965,7 @@ def _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_pt
         for i in range(n_cells):
             for l in range(n_lanes):
                 accT[i, cols[l]] = padded[i, l]
+        blk = _next_block(claim, blk)
 
 
 @nb.njit(cache=True, inline="always")
@@ -1101,11 +1149,12 @@ def run_busbice_lanes(accT, lanes, *args):
     if k <= 1:
         _run_busbice_lanes_range(0, n, accT, lanes, *args)
         return
-    # the calling thread runs the first share itself: one thread hand-off fewer
+    # the calling thread runs blocks itself too: one thread hand-off fewer. The blocks are
+    # claimed one at a time from a shared counter (see _run_busbice_lanes_claimed)
     pool = _thread_pool()
-    futures = [pool.submit(_run_busbice_lanes_range, c * n // k, (c + 1) * n // k, accT, lanes, *args)
-               for c in range(1, k)]
-    _run_busbice_lanes_range(0, n // k, accT, lanes, *args)
+    claim = np.zeros(1, np.int64)
+    futures = [pool.submit(_run_busbice_lanes_claimed, claim, n, accT, lanes, *args) for _ in range(1, k)]
+    _run_busbice_lanes_claimed(claim, n, accT, lanes, *args)
     for f in futures:
         f.result()
 
