@@ -144,3 +144,15 @@ def test_busbice_on_fractional_weights_names_the_source_and_the_way_out(tmp_path
                  "--out", str(tmp_path / "o")]) == 2
     err = _err(capsys)
     assert "frac7.csv has fractional weights" in err and "--model lif" in err, err
+
+
+def test_a_run_whose_readout_stays_silent_says_so(tmp_path, capsys):
+    # lif's defaults (1 mV per unit weight, threshold 15 mV above rest) never reach the muscles:
+    # the robots stood still with only "mean speed 0.0000 m/s" to show for it
+    assert main(["run", "--model", "lif", "--duration", "2", "--robots", "1", "--no-progress",
+                 "--out", str(tmp_path / "o")]) == 0
+    err = _err(capsys)
+    assert "motor readout was 0 in all 10 periods" in err and "weight_scale_mv=3" in err, err
+    assert main(["run", "--model", "lif", "--model-param", "weight_scale_mv=3", "--duration", "2", "--robots", "1",
+                 "--no-progress", "--out", str(tmp_path / "p")]) == 0
+    assert capsys.readouterr().err == ""

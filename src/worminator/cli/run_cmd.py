@@ -316,4 +316,22 @@ def _write_outputs(out: Path, traj, loop, wall_s: float, nwb: bool = False, abla
              f"{chem['mean_final_distance_to_food_m']:.2f} m" if chem is not None else ""))
     print(f"wrote {out / 'trajectories.parquet'}, {', '.join(str(f) for f in figs)}, {out / 'summary.json'}"
           + (f", {out / 'trajectories.nwb'}" if nwb else ""))
+    _tell_silent_readout(traj)
     return 0
+
+
+def _tell_silent_readout(traj) -> None:
+    """One line on stderr when the motor readout was 0 in every period of the run: no robot
+    drove, which a mean speed of 0 alone does not explain (lif's default synaptic scale,
+    1 mV per unit weight against a 15 mV threshold gap, never carries the sensory electrodes'
+    input to the muscles)."""
+    import sys
+
+    import numpy as np
+
+    if not traj.n_ticks or np.any(traj.motor_left) or np.any(traj.motor_right):
+        return
+    model = (traj.config or {}).get("model")
+    hint = "; e.g. --model-param weight_scale_mv=3 for lif" if model == "lif" else ""
+    print(f"note: the motor readout was 0 in all {traj.n_ticks} periods, so no robot drove: the sensors' input "
+          f"never reached the readout cells (too weak a synaptic scale, or too short a run{hint})", file=sys.stderr)
