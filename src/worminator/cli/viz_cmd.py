@@ -20,7 +20,14 @@ def register(sub) -> None:
     p.add_argument("--robots", type=int, default=None, metavar="N", help="robots in the arena (default 1)")
     p.add_argument("--model", default=None, help="neuron model (busbice, lif; default busbice)")
     p.add_argument("--seed", type=int, default=None, help="seed of the run (default 0)")
-    p.add_argument("--arena", default=None, help="arena name or TOML file (default: paper, the 9.5 m ring)")
+    p.add_argument("--world", "--arena", dest="arena", default=None, metavar="NAME|FILE.toml",
+                   help="world: a name from `worminator worlds` or a TOML file (default: paper, the 9.5 m ring)")
+    p.add_argument("--sensors", dest="sensor_map", default=None, metavar="NAME[,NAME...]",
+                   help="sensor map(s), as `worminator run --sensors` (default: paper)")
+    p.add_argument("--robot", default=None, help="robot profile name or TOML file (default: turtlebot3_burger)")
+    p.add_argument("--load", action="append", default=[], metavar="FILE.py",
+                   help="import a plug-in file first (a sensor, motor law, robot... that registers itself), "
+                        "as `worminator run --load`")
     p.add_argument("--replay", type=Path, default=None, metavar="RUN.parquet",
                    help="replay a run saved by `worminator run` instead of running live")
     p.add_argument("--host", default="127.0.0.1",
@@ -39,10 +46,14 @@ def register(sub) -> None:
 
 
 def _driver(args):
+    from worminator.cli.common import load_plugin_files
     from worminator.viz.driver import LiveDriver, ReplayDriver
 
+    load_plugin_files("--load", args.load)  # before any name it registers is looked up
     if args.replay is not None:
-        given = [f"--{n}" for n in ("robots", "model", "seed", "arena") if getattr(args, n) is not None]
+        given = [f"--{n}" for n in ("robots", "model", "seed", "robot") if getattr(args, n) is not None]
+        given += [flag for flag, key in (("--world", "arena"), ("--sensors", "sensor_map"))
+                  if getattr(args, key) is not None]
         if args.source is not None:
             given.insert(0, "SOURCE")
         if given:
@@ -58,8 +69,22 @@ def _driver(args):
     if args.arena is not None:
         from worminator.cli.worlds_cmd import load_world
 
-        load_world("--arena", args.arena)  # a bad name or file is told naming the flag, with close names
+        load_world("--world", args.arena)  # a bad name or file is told naming the flag, with close names
         cfg["arena"] = args.arena
+    if args.sensor_map is not None:
+        from worminator.body.sensor_map import load_sensor_map
+
+        try:
+            load_sensor_map(args.sensor_map)
+        except ConfigError as exc:
+            raise ConfigError(f"--sensors: {exc}") from None
+        cfg["sensor_map"] = args.sensor_map
+    if args.robot is not None:
+        from worminator.body.robots import load_robot
+        from worminator.cli.run_cmd import _body_flag
+
+        _body_flag("--robot", args.robot, load_robot)
+        cfg["robot"] = args.robot
     if cfg["n_robots"] < 1:
         raise ConfigError(f"--robots must be >= 1, got {cfg['n_robots']}")
     from worminator.cli.common import require_loop_memory
