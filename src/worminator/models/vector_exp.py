@@ -13,9 +13,10 @@ rational form on |r| <= ln(2)/2 (Moshier's coefficients: a handful of multiplies
 and one division, 1.65x faster here than a degree-13 Taylor polynomial; the denominator in
 Estrin's form, for a shorter dependency chain: see :func:`vexp`), with the power of two
 built from the bits of a rounded double, in two factors so that the result under- and
-overflows as IEEE arithmetic does. Only adds, multiplies, integer adds and shifts and
-selects: no FMA contraction and no CPU-dependent path, so the same bits scalar or packed, on
-every x86-64 (and on SSE2, AVX2 or AVX-512 alike). Error: within 2 ulp (1.7 measured) of
+overflows as IEEE arithmetic does. Only adds, multiplies, integer adds and shifts, selects
+and a round to the nearest integer (exact; ``vroundpd`` with SSE4.1, libm's ``rint`` on a
+plain SSE2 target, the same number): no FMA contraction and no CPU-dependent result, so the
+same bits scalar or packed, on every x86-64 (and on SSE2, AVX2 or AVX-512 alike). Error: within 2 ulp (1.7 measured) of
 the correctly rounded exp on [-745, 709.78] (``tests/models/test_vector_exp.py``); libm's is within 1.
 inf for x > 709.78, +0.0 for x < -745.13, NaN for NaN.
 """
@@ -68,6 +69,20 @@ def _bits_f64(typingctx, k):
 
 
 @intrinsic
+def _rint(typingctx, x):
+    """The float64 integer nearest to x, ties to even (LLVM's ``rint``: one ``vroundpd`` where
+    SSE4.1 is there; (x + SHIFTER) - SHIFTER rounds the same for |x| < 2^51)."""
+    if x != types.float64:
+        return None
+
+    def codegen(context, builder, sig, args):
+        fn = builder.module.declare_intrinsic("llvm.rint", [ir.DoubleType()])
+        return builder.call(fn, [args[0]])
+
+    return types.float64(types.float64), codegen
+
+
+@intrinsic
 def pick(typingctx, cond, if_true, if_false):
     """``if_true if cond else if_false`` as one LLVM select of two float64 (no branch)."""
     if not (isinstance(cond, types.Boolean) and if_true == types.float64 and if_false == types.float64):
@@ -96,8 +111,9 @@ def vexp(x):
     [X_MIN, X_MAX] and selecting inf and 0.0 (5.2 M arguments compared, the edges' neighbours
     included), four operations fewer per exp (hh's cell loop: ~8% of its CPU time)."""
     xc = pick(x < X_LO, X_LO, pick(x > X_HI, X_HI, x))
-    t = xc * LOG2E + SHIFTER  # k = round(x / ln 2) in t's low bits
-    kf = t - SHIFTER
+    y = xc * LOG2E
+    t = y + SHIFTER  # k = round(x / ln 2) in t's low bits (off the chain: the scale)
+    kf = _rint(y)  # k as a double: (t - SHIFTER), one rounding instead of an add and a subtract
     k = _f64_bits(t) - _f64_bits(SHIFTER)
     r = (xc - kf * LN2_HI) - kf * LN2_LO
     rr = r * r
@@ -110,4 +126,5 @@ def vexp(x):
     # the quotient included), with s1's multiply off the chain that ends in the division
     k1 = k >> 1
     s1 = _bits_f64((k1 + 1023) << 52)
-    return (s1 + (s1 * (px + px)) / (qx - px)) * _bits_f64((k - k1 + 1023) << 52)
+    # (s1 + s1) px is s1 (px + px) (both exact), with the doubling off the chain
+    return (s1 + ((s1 + s1) * px) / (qx - px)) * _bits_f64((k - k1 + 1023) << 52)
