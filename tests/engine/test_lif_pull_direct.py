@@ -1,9 +1,9 @@
 """The lane kernel's pull, with and without compaction of the dead in-edges, is bit for bit
 the row kernel (issue 10, section 5).
 
-``lif_lanes._lif_pull`` reads a cell's in-edges directly, without dropping those that add in
-no lane, where most of them were live in the previous tick (rows of up to 32 lanes: a batch
-of 64 on two threads runs two such blocks); a dead edge then adds +0.0 in every lane, which
+``lif_lanes._lif_pull_adaptive`` reads a cell's in-edges directly, without dropping those
+that add in no lane, where most of them were live in the previous tick (rows of up to 32
+lanes: a batch of 64 on two threads runs two such blocks); a dead edge then adds +0.0 in every lane, which
 leaves every sum as it was. Blocks of 16 and 32 lanes (one pass of the pull's chunks), a
 busy network (most in-edges live: the direct reads) and a quiet one (few live: compaction),
 each against the row kernel, state and spikes bit for bit.

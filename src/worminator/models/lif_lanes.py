@@ -79,8 +79,9 @@ GROUP_LANES = GROUP_CHUNKS * CHUNK
 #: chunks (32 lanes: a batch of 64 on two threads), which the pull covers in one pass: a dead
 #: edge then costs its vector work, ~2.5x what compacting an edge costs. 5 eighths measured
 #: best (lif_vs_brian2's network and input, one 32-lane block, one thread: 23.3 -> 22.3 ms
-#: CPU). Wider rows always compact: over two passes a dead edge costs twice that and each
-#: pass reads the edges again (7 eighths measured ~1% slower at 64 lanes)
+#: CPU; in one process, interleaved: 1.04x). Wider rows always compact (_lif_pull, as
+#: before): over two passes a dead edge costs twice that and each pass reads the edges again
+#: (7 eighths measured ~1% slower at 64 lanes)
 DIRECT_EIGHTHS = 5
 
 
@@ -209,11 +210,89 @@ def _chunk_sign_bits(builder, bits_splat, c):
 
 
 @intrinsic
-def _lif_pull(typingctx, v, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups, compact):
+def _lif_pull(typingctx, v, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups):
     """v[i] += w[k] in the lanes where in_pre[k] fired and cell i did not, for k in lo..hi-1
     in order (``in_neg_w``: -w), in the first ``n_groups`` groups of GROUP_LANES lanes (a
     fired lane of i was reset in this tick's integrate: a delivery to it would be lost).
-    Returns how many of the in-edges add in some lane (the live ones).
+    In-edges that add in no lane are dropped first (scratch ``masks``, ``weights``, at
+    least hi - lo long). Then up to PULL_GROUP chunks of CHUNK lanes at a time, one
+    accumulator register each, loop over the kept edges (in L1).
+
+    Each edge's chunk is ``acc - select(lane, -w, +0.0)``: exactly ``acc + w`` in a lane
+    whose pre fired (a - (-w) is a + w in IEEE arithmetic) and exactly ``acc`` elsewhere
+    (a - (+0.0) is a for every a, -0.0 included), so the sums are the event-driven
+    kernel's; unlike ``select(lane, acc + w, acc)`` the accumulator's chain is one
+    subtraction an edge, not a subtraction and a blend, and the blend is one vblendvpd."""
+    sig = types.void(v, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups)
+
+    def codegen(context, builder, sig, args):
+        v_a = context.make_array(sig.args[0])(context, builder, args[0])
+        f_a = context.make_array(sig.args[1])(context, builder, args[1])
+        pre_a = context.make_array(sig.args[2])(context, builder, args[2])
+        w_a = context.make_array(sig.args[3])(context, builder, args[3])
+        m_a = context.make_array(sig.args[7])(context, builder, args[7])
+        ws_a = context.make_array(sig.args[8])(context, builder, args[8])
+        lo, hi, i = args[4], args[5], args[6]
+        fv = ir.VectorType(context.get_data_type(sig.args[0].dtype), CHUNK)
+        iv = ir.VectorType(_I64, CHUNK)
+        keep = builder.not_(builder.load(builder.gep(f_a.data, [i])))  # lanes of i that did not fire
+        count = cgutils.alloca_once_value(builder, ir.Constant(_I64, 0))
+        with cgutils.for_range(builder, builder.sub(hi, lo)) as loop:
+            k = builder.add(lo, loop.index)
+            bits = builder.and_(builder.load(builder.gep(f_a.data, [builder.load(builder.gep(pre_a.data, [k]))])),
+                                keep)
+            n = builder.load(count)
+            builder.store(bits, builder.gep(m_a.data, [n]))
+            builder.store(builder.load(builder.gep(w_a.data, [k])), builder.gep(ws_a.data, [n]))
+            live = builder.zext(builder.icmp_unsigned("!=", bits, ir.Constant(_I64, 0)), _I64)
+            builder.store(builder.add(n, live), count)
+        lo = ir.Constant(_I64, 0)
+        n_live = builder.load(count)
+        n_chunks = builder.mul(args[9], ir.Constant(_I64, GROUP_CHUNKS))
+        vrow = _row_ptr(builder, v_a, i, _lanes(context, sig.args[0].dtype))
+        zero = ir.Constant(fv, [0.0] * CHUNK)
+        def one_pass(chunks):
+            ptrs = [_chunk_ptr(builder, vrow, c, fv) for c in chunks]
+            slots = [cgutils.alloca_once(builder, fv) for _ in chunks]
+            for slot, vp in zip(slots, ptrs, strict=True):
+                builder.store(_vload(builder, vp), slot)
+            # +0.0 through a register LLVM cannot see into: knowing it, LLVM turns the blend into
+            # a compare and an and (two operations, not one vblendvpd)
+            zero_reg = _opaque(builder, zero)
+            with cgutils.for_range(builder, n_live) as loop:
+                q = builder.add(lo, loop.index)
+                bits = _splat(builder, builder.load(builder.gep(m_a.data, [q])), iv)
+                w = _splat(builder, builder.load(builder.gep(ws_a.data, [q])), fv)
+                for slot, c in zip(slots, chunks, strict=True):
+                    # opaque: LLVM would fold "a - select(m, y, 0.0)" back into
+                    # "select(m, a - y, a)", the blend on the chain again
+                    add = _opaque(builder, _blend_sign(builder, zero_reg, w, _chunk_sign_bits(builder, bits, c)))
+                    builder.store(builder.fsub(builder.load(slot), add), slot)
+            for slot, vp in zip(slots, ptrs, strict=True):
+                _vstore(builder, builder.load(slot), vp)
+
+        # up to PULL_GROUP chunks per pass over the edges (independent accumulators hide the
+        # subtraction's latency), whole groups only: a row holds n_chunks chunks
+        with builder.if_then(builder.icmp_signed(">", n_live, ir.Constant(_I64, 0))):
+            for start in range(0, LIF_LANES // CHUNK, PULL_GROUP):
+                full = builder.icmp_signed(">=", n_chunks, ir.Constant(_I64, start + PULL_GROUP))
+                with builder.if_else(full) as (then, otherwise):
+                    with then:
+                        one_pass(range(start, start + PULL_GROUP))
+                    with otherwise:
+                        for g0 in range(start, start + PULL_GROUP, GROUP_CHUNKS):  # the last groups
+                            with builder.if_then(builder.icmp_signed(">", n_chunks, ir.Constant(_I64, g0))):
+                                one_pass(range(g0, g0 + GROUP_CHUNKS))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _lif_pull_adaptive(typingctx, v, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups,
+                       compact):
+    """:func:`_lif_pull`, the same sums, and returns how many of the in-edges add in some lane
+    (the live ones).
 
     With ``compact``, in-edges that add in no lane are dropped first (scratch ``masks``,
     ``weights``, at least hi - lo long), and the passes below loop over the kept ones (in
@@ -473,7 +552,7 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
     masks = np.empty(max_in, dtype=np.int64)
     # each cell's live in-edges in the previous tick (the pull's choice: compact or not)
     live = np.zeros(n_cells, dtype=np.int64)
-    direct_eighths = DIRECT_EIGHTHS if width <= PULL_GROUP * CHUNK else 9  # 9: never (live <= in-degree)
+    one_pass = width <= PULL_GROUP * CHUNK  # rows the pull covers in one pass: it may read edges directly
     weights = np.empty(max_in, dtype=np.float64)
     mark = np.zeros(n_cells, dtype=np.bool_)
     stim_list = np.empty(n_cells, dtype=np.int64)
@@ -542,11 +621,15 @@ def _run_lif_lanes_range(inst_lo, inst_hi, v, i_ext, refractory_left, decay, v_r
                 ones[i] ^= f
             if t % 3 == 2 or t == n_ticks - 1:
                 _add_counts(count_bits, ones, twos)
-            for i in range(n_cells):
-                # compaction where fewer than direct_eighths / 8 of the in-edges were live last tick
-                lo, hi = in_ptr[i], in_ptr[i + 1]
-                live[i] = _lif_pull(vb, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups,
-                                    live[i] * 8 < (hi - lo) * direct_eighths)
+            if one_pass:
+                for i in range(n_cells):
+                    # compaction where fewer than DIRECT_EIGHTHS / 8 of the in-edges were live last tick
+                    lo, hi = in_ptr[i], in_ptr[i + 1]
+                    live[i] = _lif_pull_adaptive(vb, fired, in_pre, in_neg_w, lo, hi, i, masks, weights, n_groups,
+                                                 live[i] * 8 < (hi - lo) * DIRECT_EIGHTHS)
+            else:  # always compact
+                for i in range(n_cells):
+                    _lif_pull(vb, fired, in_pre, in_neg_w, in_ptr[i], in_ptr[i + 1], i, masks, weights, n_groups)
             # electrode-fired cells deliver, per instance, in the order of its set
             for l in range(n_lanes):
                 if (on >> l) & 1 == 0:
