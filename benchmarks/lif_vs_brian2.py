@@ -27,6 +27,13 @@ ratio. For OpenMP standalone the CPU figure is the whole program's (start-up inc
     .venv-bench/bin/python benchmarks/lif_vs_brian2.py                 # B = 1, 64, 1024
     .venv-bench/bin/python benchmarks/lif_vs_brian2.py --batches 1 64 --ticks 500 --modes cython cpp_standalone
     PYTHONPATH=/tmp/wt-old/src python benchmarks/lif_vs_brian2.py --modes   # ours only: one side of an A/B
+    python benchmarks/lif_vs_brian2.py --against /tmp/wt-old/src --batches 32 64 --repeats 5   # the A/B itself
+
+``--against SRC`` (no Brian2) runs ours from this tree and from SRC (another tree's ``src``)
+in fresh processes, alternating, ``--repeats`` rounds of one timed call each after a warm-up
+(SRC with a NUMBA_CACHE_DIR of its own under the temp folder), and prints per batch the medians of wall time, CPU time
+(all threads) and the ratios, and whether both give the same spike counts and final v (a
+hash of both).
 """
 
 from __future__ import annotations
@@ -91,7 +98,55 @@ def run_worminator(network, n_instances, n_ticks, events, repeats):
             timer.samples.append(elapsed)
             cpu.samples.append(used)
         counts = sim.spike_count.copy()
+    run_worminator.last_v = np.ascontiguousarray(sim._state[0]["v"]).copy()
     return counts, timer, cpu
+
+
+def _result_hash(counts, v) -> str:
+    """Spike counts and final v of a run, hashed (the A/B's same-results check)."""
+    import hashlib
+
+    return hashlib.sha1(np.ascontiguousarray(counts, np.int64).tobytes() + v.tobytes()).hexdigest()[:12]
+
+
+def run_against(args) -> int:
+    """The A/B of ``--against``: ours from this tree and from ``args.against``, alternating."""
+    import subprocess
+
+    here = Path(__file__).resolve()
+    mine = str(here.parents[1] / "src")
+    sides = {"this": mine, "against": str(Path(args.against).resolve())}
+    import hashlib
+
+    # SRC's kernels in a cache of their own, kept between runs (its first run compiles them)
+    tag = hashlib.sha1(sides["against"].encode()).hexdigest()[:8]
+    caches = {"this": os.environ.get("NUMBA_CACHE_DIR"), "against": str(Path(tempfile.gettempdir()) / f"wm-nbcache-{tag}")}
+    print(f"# lif A/B, ours only: this tree ({mine}) vs --against {sides['against']}; {args.ticks} ticks, "
+          f"p={args.p_stim}, {args.threads} thread(s), {args.repeats} alternating rounds of one timed call")
+    print("# " + machine_line())
+    for B in args.batches:
+        got = {k: [] for k in sides}
+        for _ in range(args.repeats):
+            for side, src in sides.items():
+                env = dict(os.environ, PYTHONPATH=src)
+                if caches[side]:
+                    env["NUMBA_CACHE_DIR"] = caches[side]
+                with tempfile.NamedTemporaryFile(suffix=".json") as f:
+                    subprocess.run([sys.executable, str(here), "--modes", "--batches", str(B), "--repeats", "1",
+                                    "--ticks", str(args.ticks), "--p-stim", str(args.p_stim), "--p-touch",
+                                    str(args.p_touch), "--seed", str(args.seed), "--threads", str(args.threads),
+                                    "--connectome", args.connectome, "--json", f.name],
+                                   env=env, check=True, stdout=subprocess.DEVNULL)
+                    row = json.loads(Path(f.name).read_text())["results"][0]
+                got[side].append((row["ours_median_s"], row["ours_cpu_median_s"], row.get("result_hash")))
+        med = {k: (float(np.median([g[0] for g in v])), float(np.median([g[1] for g in v]))) for k, v in got.items()}
+        same = len({g[2] for v in got.values() for g in v}) == 1
+        print(f"B={B:5d}  this: {med['this'][0]:.4g} s wall, {med['this'][1]:.4g} s CPU; against: "
+              f"{med['against'][0]:.4g} s wall, {med['against'][1]:.4g} s CPU; this is "
+              f"{med['against'][0] / med['this'][0]:.3f}x (wall), {med['against'][1] / med['this'][1]:.3f}x (CPU) "
+              f"the other; results {'identical' if same else 'DIFFER'}")
+    print(load_after())
+    return 0
 
 
 # -- Brian2 ---------------------------------------------------------------------------------
@@ -249,7 +304,12 @@ def main(argv=None) -> int:
                     help="Brian2 equation with the (unless refractory) flag: it also blocks synaptic input to "
                          "refractory cells, which our lif rule lets through, so spike counts differ (same work)")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--against", default=None, metavar="SRC",
+                    help="no Brian2: ours from this tree vs from SRC (another tree's src), fresh processes, "
+                         "alternating --repeats rounds; medians of wall and CPU, ratios, same results or not")
     args = ap.parse_args(argv)
+    if args.against:
+        return run_against(args)
 
     import numba
 
@@ -277,7 +337,7 @@ def main(argv=None) -> int:
             ours, timer, our_cpu = run_worminator(network, B, args.ticks, events, args.repeats)
             row = {"batch": B, "ticks": args.ticks, "events": int(events[0].size), "ours_median_s": timer.median,
                    "ours_min_s": timer.best, "ours_max_s": timer.worst, "ours_cpu_median_s": our_cpu.median,
-                   "brian2": {}}
+                   "result_hash": _result_hash(ours, run_worminator.last_v), "brian2": {}}
             brian_timers, brian_cpu = {}, {}
             print(f"B={B:5d}  worminator: {timer.seconds()} ({B * args.ticks / timer.median / 1e6:.2f} M "
                   f"instance-ticks/s median; {int(ours.sum())} spikes); CPU {our_cpu.median:.4g} s median")
