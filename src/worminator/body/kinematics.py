@@ -45,7 +45,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, types
+from numba.core import cgutils
+from numba.extending import intrinsic
 
 from worminator.body.arena import Arena, distance_to_walls, segment_distance
 from worminator.body.robots import RobotProfile
@@ -80,6 +82,35 @@ def limits_array(robot: RobotProfile) -> np.ndarray:
     """(5,) float64 [max_linear, max_angular, linear accel, angular accel, radius]."""
     return np.array([robot.max_linear_mps, robot.max_angular_radps, robot.max_linear_accel_mps2,
                      robot.max_angular_accel_radps2, robot.radius_m], np.float64)
+
+
+# -- arrays without a reference count ------------------------------------------------------
+@intrinsic
+def unowned(typingctx, arr):
+    """A view of array ``arr`` (the same type, data, shape and strides) that holds no
+    reference: its meminfo (and parent) are NULL, so numba's incref and decref of it are a
+    null test instead of an atomic add. A compiled function that is not inlined and takes
+    an array increfs it on entry and decrefs it on every exit (numba's refcount pruning
+    keeps pairs with calls and loops between them), i.e. four atomic read-modify-writes per
+    drive call for the arena's circles and segments; kernels pass such views to their
+    per-robot callees instead. Only for a view that does not outlive ``arr`` (a local of
+    the kernel whose argument ``arr`` is): nothing keeps the data alive through it."""
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, signature, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        dst = context.make_array(arr)(context, builder)
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        dst.nitems = src.nitems
+        dst.itemsize = src.itemsize
+        dst.data = src.data
+        dst.shape = src.shape
+        dst.strides = src.strides
+        return dst._getvalue()
+
+    return arr(arr), codegen
 
 
 # -- exact arcs ---------------------------------------------------------------------------
@@ -844,5 +875,6 @@ __all__ = [
     "slide_friction",
     "sweep",
     "unicycle_step",
+    "unowned",
     "wrap_angle",
 ]

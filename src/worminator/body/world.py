@@ -43,6 +43,7 @@ from worminator.body.kinematics import (
     same_float,
     slide_friction,
     store_pose,
+    unowned,
 )
 from worminator.body.motor_map import (
     KIND_LAW,
@@ -452,6 +453,13 @@ def act_kernel(left, right, ticked, pause, pause_from_outcome, dt, kind, params,
     av = limits[2]
     aw = limits[3]
     radius = limits[4]
+    # views holding no reference for the arrays the per-robot drives and program starts
+    # take (kinematics.unowned: no atomic incref/decref per call; 5% of sense + act)
+    circles = unowned(circles)
+    segments = unowned(segments)
+    streams = unowned(streams)
+    prog = unowned(prog)
+    params = unowned(params)
     no_circles = circles[:0]
     no_segments = segments[:0]
     for i in range(x.shape[0]):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from worminator.body.kinematics import drive, store_pose
+from worminator.body.kinematics import drive, store_pose, unowned
 from worminator.body.motor_map import P_IDX, P_NSEG, next_piece, start_noisy_program
 
 
@@ -33,6 +33,11 @@ def act_body(left, right, ticked, pause, pause_from_outcome, dt, kind, params, f
     av = limits[2]
     aw = limits[3]
     radius = limits[4]
+    circles = unowned(circles)  # no atomic incref/decref per drive call (as act_kernel)
+    segments = unowned(segments)
+    streams = unowned(streams)
+    prog = unowned(prog)
+    params = unowned(params)
     for i in range(x.shape[0]):
         if ticked[i]:
             food = outcome[i] == pause_outcome if pause_from_outcome else pause[i]
