@@ -36,6 +36,7 @@ from worminator.models.contract import (
     ModelSpec,
     Param,
     Spiking,
+    Stage,
     StateVar,
     register_spec,
 )
@@ -108,13 +109,8 @@ def _gate(x, alpha, beta, minus_dt_q):
 
 
 @njit(**_JIT)
-def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius, v_spike_mv, dt_ms):
-    """One step of dt_ms: gates exactly at the old v, then v exactly for the new gates.
-
-    Branch-free, every exp a vexp, so that the composed kernel's loop over cells vectorises.
-    The vectorised loop is bound by the latency of one cell's chain (v -> rates -> gates ->
-    v, three vexp in series), so what depends on parameters only (-dt q, -dt / c_m) is formed
-    off that chain and the products are associated for a short one."""
+def gates(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius, v_spike_mv, dt_ms):
+    """The step's first stage: the gates exactly at the old v (Rush-Larsen)."""
     # 3 ** ((celsius - 6.3) / 10) as an exp (libm's pow would keep the loop scalar): exactly
     # 1.0 at the classic temperature (vexp(0.0) is 1.0)
     q = vexp((celsius - 6.3) * _LN3_10)
@@ -123,6 +119,13 @@ def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_
     m = _gate(m, a_m, b_m, minus_dt_q)
     h = _gate(h, a_h, b_h, minus_dt_q)
     n = _gate(n, a_n, b_n, minus_dt_q)
+    return v_mv, m, h, n, latch
+
+
+@njit(**_JIT)
+def membrane(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius, v_spike_mv,
+             dt_ms):
+    """The step's second stage: v exactly for the new gates (exponential Euler), the latch."""
     g_na_open = (g_na * (m * m)) * (m * h)
     n2 = n * n
     g_k_open = (g_k * n2) * n2
@@ -132,6 +135,21 @@ def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_
     # back below the crossing level: the next upward crossing is an event
     latch = pick(v_mv < v_spike_mv, 0.0, latch)
     return v_mv, m, h, n, latch
+
+
+@njit(**_JIT)
+def step(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius, v_spike_mv, dt_ms):
+    """One step of dt_ms: gates exactly at the old v, then v exactly for the new gates (the
+    two stages, in order: ``ModelSpec.step_stages``).
+
+    Branch-free, every exp a vexp, so that the composed kernel's loop over cells vectorises.
+    The vectorised loop is bound by the latency of one cell's chain (v -> rates -> gates ->
+    v, three vexp in series), so what depends on parameters only (-dt q, -dt / c_m) is formed
+    off that chain and the products are associated for a short one."""
+    v_mv, m, h, n, latch = gates(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m,
+                                 celsius, v_spike_mv, dt_ms)
+    return membrane(v_mv, m, h, n, latch, i_in, g_na, g_k, g_l, e_na_mv, e_k_mv, e_l_mv, c_m, celsius,
+                    v_spike_mv, dt_ms)
 
 
 @njit(cache=True, inline="always")
@@ -191,6 +209,9 @@ SPEC = ModelSpec(
     # (benchmarks/models_vs_brian2.py's input), rates with two vexp and vexp without its
     # edge selects: 2 -> 3 gave 154 -> 129 ms CPU, 4 129 ms (more spills), 6 and 8 slower
     vector_interleave=3,
+    # the composed kernel's free path runs each stage as its own loop over a row of cells
+    # (same operations, same bits): B=64 as above, 3 alternating rounds, 120.6 -> 116.4 ms
+    step_stages=(Stage(gates, ("m", "h", "n")), Stage(membrane, ("v_mv", "latch"))),
 )
 
 MODEL = register_spec(SPEC)
@@ -201,7 +222,7 @@ def _guard_kernel_cache() -> None:
     from worminator import kernel_cache
 
     sources = [kernel_cache.module_path(m) for m in ("models.hh", "models.vector_exp")]
-    kernel_cache.refresh([step, rates, _gate, _scaled_vtrap10], sources, ("hh",), "hh")
+    kernel_cache.refresh([step, gates, membrane, rates, _gate, _scaled_vtrap10], sources, ("hh",), "hh")
 
 
 _guard_kernel_cache()
