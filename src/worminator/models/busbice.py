@@ -768,6 +768,23 @@ def update_order(in_ptr, in_split):
     return order
 
 
+@nb.njit(cache=True, boundscheck=False, nogil=True, inline="always")
+def int8_sum_cells(in_ptr, in_w):
+    """(N,) bool: the cells whose |in-weights| sum to at most 127, whose pull may sum in
+    int8 (see _lanes_update). Each cell's sum is a loop over a view from 0, which LLVM
+    vectorises (a loop over in_ptr's range wrapped every index)."""
+    n_cells = in_ptr.shape[0] - 1
+    narrow = np.empty(n_cells, dtype=np.bool_)
+    for i in range(n_cells):
+        seg = in_w[in_ptr[i]:in_ptr[i + 1]]
+        widest = 0
+        for k in range(seg.shape[0]):
+            w = np.int64(seg[k])
+            widest += max(w, -w)
+        narrow[i] = widest <= 127
+    return narrow
+
+
 @nb.njit(cache=True, boundscheck=False, nogil=True)
 def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_pre, in_w, in_split, out_ptr, out_post, out_w,
                   synchronous, left, right, reset_cells, active, shared_ptr, shared_cell, inst_ptr, inst_cell,
@@ -800,14 +817,7 @@ def _lanes_blocks(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_ptr, in_p
     # the closed loop calls once per period per thread: each cell's sum is a loop over a
     # view from 0, which LLVM vectorises (a loop over in_ptr's range wrapped every index,
     # and an int8 copy of the weights with it cost ~6 us a call)
-    narrow = np.empty(n_cells, dtype=np.bool_)
-    for i in range(n_cells):
-        seg = in_w[in_ptr[i]:in_ptr[i + 1]]
-        widest = 0
-        for k in range(seg.shape[0]):
-            w = np.int64(seg[k])
-            widest += max(w, -w)
-        narrow[i] = widest <= 127
+    narrow = int8_sum_cells(in_ptr, in_w)
     # One tick runs on the state in place (rows of the view are strided); several ticks run
     # on a contiguous copy of the block, which stays in cache from tick to tick (the
     # strided rows, 8 B x n_inst apart, would collide in the cache's sets).
@@ -913,14 +923,7 @@ def _lanes_blocks_narrow(blk_lo, blk_hi, accT, lanes, threshold, can_fire, in_pt
     electrode = np.zeros(n_cells, dtype=np.int64)
     totals = np.empty((2, LANE_BLOCK), dtype=np.int64)
     union = np.empty(n_cells + 1, dtype=np.int64)
-    narrow = np.empty(n_cells, dtype=np.bool_)
-    for i in range(n_cells):
-        seg = in_w[in_ptr[i]:in_ptr[i + 1]]
-        widest = 0
-        for k in range(seg.shape[0]):
-            w = np.int64(seg[k])
-            widest += max(w, -w)
-        narrow[i] = widest <= 127
+    narrow = int8_sum_cells(in_ptr, in_w)
     padded = np.empty((n_cells, LANE_BLOCK), dtype=accT.dtype)
     pad16 = np.empty((n_cells, LANE_BLOCK), dtype=np.int16)
     cols = np.empty(LANE_BLOCK, dtype=np.int64)
