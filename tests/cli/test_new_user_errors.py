@@ -95,8 +95,11 @@ def test_a_missing_weight_attribute_names_the_flag(here, capsys):
 
 
 def test_viz_unknown_arena_names_the_flag_and_close_names(here, capsys):
-    err = fails(capsys, "viz", "--arena", "mase")
-    assert "--arena mase" in err and "maze" in err, err
+    # viz takes --world as run does, --arena its old name: the message names the flag as
+    # run's does (tests/body/test_worlds.py::test_run_world_errors)
+    for flag in ("--world", "--arena"):
+        err = fails(capsys, "viz", flag, "mase")
+        assert "--world mase: no such world; did you mean maze?" in err, err
 
 
 def test_unreachable_ray_cluster_is_one_line(here, capsys):
