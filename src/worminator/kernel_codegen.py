@@ -45,10 +45,22 @@ def import_source(path: Path, source: str, module_name: str, attrs: dict) -> Mod
         tmp = path.with_suffix(f".{os.getpid()}.tmp")
         tmp.write_text(source)
         os.replace(tmp, path)  # atomic: a concurrent process reads a whole file
+    return import_file(path, module_name, attrs)
+
+
+def import_file(path: Path, module_name: str, attrs: dict | None = None) -> ModuleType:
+    """Import the Python file ``path`` as ``module_name`` (in ``sys.modules``, so that
+    numba's cached kernels of the file find their module by that name), with ``attrs`` set
+    on the module before its code runs. Whatever the file's code raises is raised again,
+    with the half-made module taken out of ``sys.modules``."""
     spec = importlib.util.spec_from_file_location(module_name, path)
     module = importlib.util.module_from_spec(spec)
-    for k, v in attrs.items():
+    for k, v in (attrs or {}).items():
         setattr(module, k, v)
     sys.modules[module_name] = module
-    spec.loader.exec_module(module)
+    try:
+        spec.loader.exec_module(module)
+    except BaseException:
+        sys.modules.pop(module_name, None)
+        raise
     return module

@@ -140,8 +140,9 @@ def load_plugin_files(flag: str, paths) -> None:
     sensor"), so that the names it registers work in the flags after it. ConfigError, one
     line naming ``flag`` and the file, when one is missing or fails to import."""
     import hashlib
-    import importlib.util
     import sys
+
+    from worminator.kernel_codegen import import_file
 
     for raw in paths or ():
         file = Path(raw).expanduser()
@@ -158,13 +159,9 @@ def load_plugin_files(flag: str, paths) -> None:
         name = file.stem
         if not name.isidentifier() or name in sys.modules:
             name = "worminator_plugin_" + hashlib.sha1(key.encode()).hexdigest()[:16]
-        spec = importlib.util.spec_from_file_location(name, file)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
         try:
-            spec.loader.exec_module(module)
+            module = import_file(file, name)
         except Exception as exc:  # the user's file: any error is told in one line, naming it
-            del sys.modules[name]
             text = " ".join(str(exc).split())
             raise ConfigError(f"{flag} {raw} failed to import: {type(exc).__name__}: {text}") from None
         _PLUGIN_FILES[key] = module

@@ -280,9 +280,10 @@ def load_model_file(path: str | os.PathLike) -> tuple[NeuronModel, ...]:
     registered (:func:`register_model`, or a contract spec's ``register_spec``); then they
     are known by name too. ConfigError, one line naming the file, when it is missing, fails
     to import, registers no model or re-registers a name another source registered."""
-    import importlib.util
-    import sys
+    import hashlib
     from pathlib import Path
+
+    from worminator.kernel_codegen import import_file
 
     file = Path(path).expanduser()
     if file.suffix != ".py":
@@ -293,14 +294,12 @@ def load_model_file(path: str | os.PathLike) -> tuple[NeuronModel, ...]:
     if key in _FILES:
         return _FILES[key]
     before = dict(_REGISTRY)
-    module_name = f"worminator_model_file_{abs(hash(key)):x}"
-    spec = importlib.util.spec_from_file_location(module_name, file)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[module_name] = module
+    # a name stable across processes (hash() of a str is not): numba's cached kernels of
+    # the file name their module, and a later process must import the same name
+    module_name = "worminator_model_file_" + hashlib.sha1(key.encode()).hexdigest()[:16]
     try:
-        spec.loader.exec_module(module)
+        import_file(file, module_name)
     except Exception as exc:  # the user's file: any error is told in one line, naming it
-        del sys.modules[module_name]
         _REGISTRY.clear()
         _REGISTRY.update(before)
         raise ConfigError(f"model file {str(path)!r} failed to import: {type(exc).__name__}: {exc}") from None
